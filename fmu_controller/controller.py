@@ -1,0 +1,297 @@
+"""The observer-based boundary controller of the whole plate: all modes, stations in and out.
+
+This is the numerical core of the ``PlateController`` FMU (the slave only maps
+variables); tests and the in-process loops use it directly.
+
+Data flow at each sample ``t_k`` (``dt`` apart):
+
+1. the nine free-edge measurements at the stations (``w, w_t, w_x, alpha, alpha_t,
+   alpha_x, beta, beta_t, beta_x``) are projected onto the modes ``n = 0..N``
+   with the station transforms (sine for w and alpha, cosine for beta);
+2. each mode forms ``Z_n(0) = (w_x + sqrt(eps) w_t, alpha_x + sqrt(mu1) alpha_t,
+   beta_x + sqrt(mu2) beta_t)`` and ``X_n = (w, alpha, beta)`` at x = 0 (design
+   model's eps, mu1, mu2);
+3. its observer advances from ``t_{k-1}`` to ``t_k`` (measurements interpolated
+   linearly between the two samples, the held control of the last sample as
+   input) and its output-feedback law gives ``(U1, U2, U3)_n``;
+4. the loads are synthesized at the stations: ``U1 = sum_{n>=1} U1_n sin``,
+   ``U2 = sum_{n>=1} U2_n sin``, ``U3 = sum_{n>=0} U3_n cos`` (``eq:hatU1``).
+
+With ``control_enabled = False`` the observers run on zero applied loads and the
+outputs are zero (the open loop with estimation).
+"""
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fmu_plate.parameters import ParameterError, PlateParameters
+
+from .kernels import StateFeedbackDesign, feedback_gains
+from .observer import MeasurementError, ModalObserver
+from .observer_kernels import ObserverDesign
+from .output_feedback import OutputFeedback
+from .projection import StationTransform
+from .state_feedback import StateFeedbackLaw
+
+__all__ = ["ControllerSettings", "PlateControllerCore", "MEASUREMENTS", "MeasurementError"]
+
+#: Names (and order) of the station measurements, as the plant outputs them.
+MEASUREMENTS = ("w", "w_t", "w_x", "alpha", "alpha_t", "alpha_x", "beta", "beta_t", "beta_x")
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Everything the controller is built from.
+
+    Parameters
+    ----------
+    params : PlateParameters
+        The design model (may differ from the plant's, for robustness studies).
+    N : int
+        Highest controlled mode; modes ``0..N`` (``N <= stations - 2``).
+    delta : 3 floats > 0
+        Assigned decay rates of the target system (``StateFeedbackDesign``).
+    l : 3 floats > 0
+        Observer gains ``L1, L2, L3`` (``ObserverDesign``).
+    control_enabled : bool
+        False: the observers run, the loads are zero.
+    stations : int
+        ``Ns``, stations on both edges.
+    field_rows : int
+        ``Nxf``, x positions of the estimated field outputs.
+    observer_nx : int
+        Cells of each mode's observer grid (``dx = 1/observer_nx``).
+    kernel_dx : float
+        Grid step of the controller kernels ``K, L, Phi``.
+    """
+
+    params: PlateParameters = field(default_factory=PlateParameters)
+    N: int = 3
+    delta: tuple[float, float, float] = (5.0, 5.0, 5.0)
+    l: tuple[float, float, float] = (5.0, 5.0, 5.0)
+    control_enabled: bool = True
+    stations: int = 37
+    field_rows: int = 5
+    observer_nx: int = 50
+    kernel_dx: float = 0.01
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.params, PlateParameters):
+            raise ParameterError(f"params = {self.params!r} must be a PlateParameters")
+        for name, low in (("N", 0), ("stations", 3), ("field_rows", 2), ("observer_nx", 8)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < low:
+                raise ParameterError(f"{name} = {v!r} must be an integer >= {low}")
+            object.__setattr__(self, name, int(v))
+        if self.N > self.stations - 2:
+            raise ParameterError(f"N = {self.N} modes cannot be resolved on {self.stations} stations "
+                                 f"(need N <= Ns - 2 = {self.stations - 2})")
+        object.__setattr__(self, "delta", StateFeedbackDesign(self.delta).delta)
+        object.__setattr__(self, "l", ObserverDesign(self.l).l)
+        if not isinstance(self.control_enabled, (bool, np.bool_)):
+            raise ParameterError(f"control_enabled = {self.control_enabled!r} must be a bool")
+        object.__setattr__(self, "control_enabled", bool(self.control_enabled))
+        if not (isinstance(self.kernel_dx, numbers.Real) and 0 < self.kernel_dx <= 0.1):
+            raise ParameterError(f"kernel_dx = {self.kernel_dx!r} must be in (0, 0.1]")
+
+
+class PlateControllerCore:
+    """Modal observers and output-feedback laws for modes ``0..N``, on the station grid.
+
+    Parameters
+    ----------
+    settings : ControllerSettings
+    dt : float
+        Sample time (the FMU's communication step) [s]; the observers are
+        discretized exactly for it.
+    cache_dir : path, optional
+        Kernel cache (see :func:`fmu_controller.kernels.feedback_gains` and
+        :func:`fmu_controller.observer_kernels.observer_kernels`).
+    """
+
+    def __init__(self, settings: ControllerSettings, dt: float, cache_dir: str | Path | None = None) -> None:
+        if not isinstance(settings, ControllerSettings):
+            raise ParameterError(f"settings = {settings!r} must be ControllerSettings")
+        if not (isinstance(dt, numbers.Real) and math.isfinite(dt) and dt > 0):
+            raise ParameterError(f"dt = {dt!r} must be a finite sample time > 0")
+        self.settings = s = settings
+        self.dt = float(dt)
+        p = s.params
+        self.transform = StationTransform(s.stations, p.L, s.N)
+        self.root = np.sqrt([p.eps, p.mu1, p.mu2])
+        sf = StateFeedbackDesign(s.delta)
+        od = ObserverDesign(s.l)
+        self.modes: list[OutputFeedback] = []
+        for n in range(s.N + 1):
+            ob = ModalObserver(p, n, od, nx=s.observer_nx, dt=self.dt, cache_dir=cache_dir)
+            law = StateFeedbackLaw(feedback_gains(p, n, sf, dx=s.kernel_dx, cache_dir=cache_dir), ob.x)
+            self.modes.append(OutputFeedback.from_law(ob, law))
+        self.x_field = np.linspace(0.0, 1.0, s.field_rows)
+        k = np.arange(s.N + 1) * np.pi / p.L
+        # Parseval weights of sin^2 (n >= 1) and cos^2 over (0, L): L/2, and L for the mean
+        self._w_sin = np.where(np.arange(s.N + 1) == 0, 0.0, p.L / 2)
+        self._w_cos = np.where(np.arange(s.N + 1) == 0, p.L, p.L / 2)
+        self._k2 = k**2
+        self._build_maps()
+        self.reset()
+
+    def _build_maps(self) -> None:
+        # One matrix from the stacked station values (9 Ns) to y = [Z(0), X] of every
+        # mode (6 (N+1)), and one from the modal loads (3 (N+1)) to the stations (3 Ns).
+        tr, r, M, ns = self.transform, self.root, len(self.modes), self.settings.stations
+        S, C = tr.sin_analysis, tr.cos_analysis   # (N+1, Ns)
+        P = np.zeros((M, 6, 9, ns))
+        P[:, 0, 2], P[:, 0, 1] = S, r[0] * S     # p(0) = w_x + sqrt(eps) w_t
+        P[:, 1, 5], P[:, 1, 4] = S, r[1] * S     # r(0) = alpha_x + sqrt(mu1) alpha_t
+        P[:, 2, 8], P[:, 2, 7] = C, r[2] * C     # u(0) = beta_x + sqrt(mu2) beta_t
+        P[:, 3, 0], P[:, 4, 3], P[:, 5, 6] = S, S, C   # X = (w, alpha, beta)(0)
+        self._meas_map = P.reshape(M * 6, 9 * ns)
+        Q = np.zeros((3, ns, M, 3))
+        # sin(0) = 0: the n = 0 parts of U1, U2 vanish at every station (eq:hatU1 sums from n = 1)
+        Q[0, :, :, 0] = tr.sin_synthesis
+        Q[1, :, :, 1] = tr.sin_synthesis
+        Q[2, :, :, 2] = tr.cos_synthesis
+        self._load_map = Q.reshape(3 * ns, M * 3)
+
+    # ------------------------------------------------------------------ state
+    # The running state lives here, one row per mode, so that a step is one
+    # matrix-vector product per mode: buf = [s; y_prev; y_new; U_held] -> [s_new; U_new]
+    # (the layout of OutputFeedback.step_matrix and ModalObserver.step_matrix).
+    def reset(self) -> None:
+        """Observers at zero, no sample seen yet, loads zero."""
+        M, n = len(self.modes), self.modes[0].observer.n_state
+        self._n = n
+        self._buf = np.zeros((M, n + 15))     # [s, y_prev, y_new, U_held] per mode
+        self._U = np.zeros((M, 3))
+        self.started = False
+        self.steps = 0
+        self.loads = np.zeros((3, self.settings.stations))
+
+    def get_state(self) -> dict:
+        """A deep copy of everything that evolves (for FMU state save/restore)."""
+        return {"started": self.started, "steps": self.steps, "loads": self.loads.copy(),
+                "buf": self._buf.copy(), "U": self._U.copy()}
+
+    def set_state(self, state: dict) -> None:
+        buf = np.array(state["buf"], dtype=float)
+        if buf.shape != self._buf.shape:
+            raise ParameterError(f"controller state of shape {buf.shape} does not fit this controller "
+                                 f"({self._buf.shape})")
+        self._buf = buf
+        self._U = np.array(state["U"], dtype=float)
+        self.started = bool(state["started"])
+        self.steps = int(state["steps"])
+        self.loads = np.array(state["loads"], dtype=float)
+
+    def set_dt(self, dt: float) -> None:
+        """Re-discretize every observer exactly for a new sample time (the state carries over)."""
+        if not (isinstance(dt, numbers.Real) and math.isfinite(dt) and dt > 0):
+            raise ParameterError(f"dt = {dt!r} must be a finite sample time > 0")
+        self.dt = float(dt)
+        for m in self.modes:
+            m.observer.discretize(self.dt, m.observer.hold)
+            m._build_step()
+
+    # ------------------------------------------------------------------ measurements
+    def modal_measurements(self, meas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``Z_n(0)`` and ``X_n`` for every mode, shape ``(N+1, 3)`` each.
+
+        Parameters
+        ----------
+        meas : ndarray (9, Ns)
+            Station values in the order of :data:`MEASUREMENTS`.
+        """
+        y = self._measure(meas)
+        return y[:, :3], y[:, 3:]
+
+    def _measure(self, meas: np.ndarray) -> np.ndarray:
+        meas = np.asarray(meas, dtype=float)
+        ns = self.settings.stations
+        if meas.shape != (9, ns):
+            raise MeasurementError(f"measurements must have shape (9, {ns}), got {meas.shape}")
+        if not np.isfinite(meas).all():
+            i, j = np.argwhere(~np.isfinite(meas))[0]
+            raise MeasurementError(
+                f"measurement {MEASUREMENTS[i]}[{j + 1}] = {meas[i, j]!r} is not finite; the controller "
+                "refuses it (it would turn every load into NaN)")
+        return (self._meas_map @ meas.ravel()).reshape(-1, 6)  # y = [Z(0), X] per mode
+
+    def _synthesize(self, U: np.ndarray) -> np.ndarray:
+        return (self._load_map @ U.ravel()).reshape(3, -1)
+
+    # ------------------------------------------------------------------ running
+    def start(self, meas: np.ndarray) -> np.ndarray:
+        """Take the first sample (observers stay as they are) and return the loads ``(3, Ns)``.
+
+        May be called again before the first :meth:`step` (a newer first sample).
+        """
+        y = self._measure(meas)
+        n = self._n
+        self._buf[:, n:n + 6] = y
+        if self.settings.control_enabled:
+            for k, m in enumerate(self.modes):
+                self._U[k] = m.Gs @ self._buf[k, :n] + m.Gy @ y[k]
+        self.started = True
+        self.loads = self._synthesize(self._U)
+        return self.loads.copy()
+
+    def step(self, meas: np.ndarray) -> np.ndarray:
+        """Advance every observer by ``dt`` to the new sample ``meas`` and return the new loads ``(3, Ns)``.
+
+        The loads returned by the previous call (or by :meth:`start`) are the
+        ones the plant held during the step. A :class:`MeasurementError` leaves
+        the controller unchanged.
+        """
+        y = self._measure(meas)  # validates before any state changes
+        if not self.started:
+            self.start(meas)
+        n, buf = self._n, self._buf
+        buf[:, n + 6:n + 12] = y
+        buf[:, n + 12:] = self._U
+        if self.settings.control_enabled:
+            for k, m in enumerate(self.modes):
+                out = m.step_matrix @ buf[k]
+                buf[k, :n] = out[:n]
+                self._U[k] = out[n:]
+        else:
+            for k, m in enumerate(self.modes):
+                buf[k, :n] = m.observer.step_matrix @ buf[k]
+        buf[:, n:n + 6] = y
+        self.steps += 1
+        self.loads = self._synthesize(self._U)
+        return self.loads.copy()
+
+    # ------------------------------------------------------------------ diagnostics
+    def modal_fields(self):
+        """Each mode's estimated ModalFields (``eq:w1``) on its observer grid."""
+        n = self._n
+        return [m.observer.fields(state=self._buf[k, :n], u=np.concatenate([self._buf[k, n:n + 6], self._U[k]]))
+                for k, m in enumerate(self.modes)]
+
+    def estimated_fields(self) -> np.ndarray:
+        """Estimated ``w, alpha, beta`` at ``(x_i, y_j)``: shape ``(3, Nxf, Ns)``."""
+        tr = self.transform
+        coef = np.zeros((3, self.settings.field_rows, len(self.modes)))
+        for n, f in enumerate(self.modal_fields()):
+            for c, prof in enumerate((f.w, f.alpha, f.beta)):
+                coef[c, :, n] = np.interp(self.x_field, f.x, prof)
+        return np.stack([tr.synthesize_sine(coef[0]), tr.synthesize_sine(coef[1]),
+                         tr.synthesize_cosine(coef[2])])
+
+    def estimated_energy(self) -> float:
+        """``Omega_a`` of the estimate (Corollary 1), by Parseval over the modes.
+
+        The H1 norms include the y-derivatives, ``k^2`` times the modal values.
+        """
+        total = 0.0
+        for n, f in enumerate(self.modal_fields()):
+            k2 = self._k2[n]
+            sin_part = ((1 + k2) * (f.w**2 + f.alpha**2) + f.w_x**2 + f.alpha_x**2 + f.w_t**2 + f.alpha_t**2)
+            cos_part = (1 + k2) * f.beta**2 + f.beta_x**2 + f.beta_t**2
+            total += self._w_sin[n] * np.trapezoid(sin_part, f.x) + self._w_cos[n] * np.trapezoid(cos_part, f.x)
+        return float(total)

@@ -1,0 +1,249 @@
+"""PlateController: the observer-based boundary controller as an FMI 2.0 co-simulation slave.
+
+A thin pythonfmu adapter over :class:`fmu_controller.controller.PlateControllerCore`:
+it registers the variables, maps them in ``do_step`` and serves vectorized
+``get_real``/``set_real``. The kernels are computed (or loaded from the disk
+cache) in ``exit_initialization_mode``, never in ``__init__`` (the builder
+instantiates the class).
+
+Timing. The controller is a sampled-data controller. ``doStep(t, h)`` advances
+its observers from ``t`` to ``t + h`` using the measurements it saw when its
+outputs were last evaluated (at ``t``) and the inputs now set (at ``t + h``),
+interpolated linearly in between, with the loads it last output held over the
+step; the outputs after the step are the loads for ``t + h``. A master that
+steps the plant first and gives the controller the plant's new outputs before
+its step (Gauss-Seidel, as :mod:`cosim.master` does) applies the loads with no
+delay; a Jacobi master adds one step of delay.
+"""
+from __future__ import annotations
+
+import math
+import pickle
+
+import numpy as np
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
+
+from fmu_controller.controller import MEASUREMENTS, ControllerSettings, MeasurementError, PlateControllerCore
+from fmu_plate.fmu_config import load_build_config
+from fmu_plate.parameters import PlateParameters
+
+_CONFIG = load_build_config(__file__)
+NS = _CONFIG.stations
+NXF = _CONFIG.field_rows
+
+_MEAS_DOC = {
+    "w": "transverse displacement w(t, 0, y_j) at the free edge [dimensionless, length/chord]",
+    "w_t": "velocity w_t(t, 0, y_j) [1/s, dimensionless length]",
+    "w_x": "slope w_x(t, 0, y_j) [dimensionless]",
+    "alpha": "bending rotation alpha(t, 0, y_j) [rad]",
+    "alpha_t": "rotation rate alpha_t(t, 0, y_j) [rad/s]",
+    "alpha_x": "curvature alpha_x(t, 0, y_j) [rad per chord]",
+    "beta": "twisting rotation beta(t, 0, y_j) [rad]",
+    "beta_t": "rotation rate beta_t(t, 0, y_j) [rad/s]",
+    "beta_x": "beta_x(t, 0, y_j) [rad per chord]",
+}
+_PLATE_DOC = {
+    "eps": "design model: eps = rho h/(k'G h), translational inertia over shear stiffness [dimensionless]",
+    "mu1": "design model: mu1 = rho I1, rotary inertia of alpha [dimensionless]",
+    "mu2": "design model: mu2 = rho I2, rotary inertia of beta [dimensionless]",
+    "a": "design model: a = rho h, mass per area; a/eps = k'G h [dimensionless]",
+    "theta": "design model: piston-theory anti-damping rho_f U/(M k'G h) [dimensionless]",
+    "xi": "design model: piston-theory stiffness rho_f U^2/(M k'G h) [dimensionless]",
+    "L": "design model: span over chord, plate is (0,1) x (0,L) [dimensionless]",
+}
+
+
+class PlateController(Fmi2Slave):
+    """Observer-based backstepping boundary controller of the 2-D plate (Huang & Wang)."""
+
+    author = "plate-flutter-fmu"
+    description = ("Observer-based boundary flutter suppression of a 2-D elastic plate: free-edge "
+                   "measurements at x = 0 in, boundary loads U1, U2, U3 at x = 1 out (modes 0..N).")
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        defaults = PlateParameters()
+        for name in _PLATE_DOC:
+            setattr(self, name, getattr(defaults, name))
+        self.N = 3
+        self.delta1 = self.delta2 = self.delta3 = 5.0
+        self.l1 = self.l2 = self.l3 = 5.0
+        self.control_enabled = True
+        self.observer_nx = 25
+        self.kernel_dx = 0.01
+        self.core: PlateControllerCore | None = None
+        self._meas = np.zeros((9, NS))
+        self._loads = np.zeros((3, NS))
+        self._fields = np.zeros((3, NXF, NS))
+        self._energy = 0.0
+        self._diag_stale = False   # fields/energy_hat need recomputing
+        self._fresh_inputs = False  # inputs set since the outputs were last evaluated
+        self._time = 0.0
+
+        par = dict(causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                   initial=Fmi2Initial.exact)
+        for name, doc in _PLATE_DOC.items():
+            self.register_variable(Real(name, description=doc, **par))
+        self.register_variable(Integer("N", description="highest controlled Fourier mode; modes 0..N "
+                                       f"(0 <= N <= {NS - 2}) [-]", **par))
+        for i in (1, 2, 3):
+            self.register_variable(Real(f"delta{i}", description=f"assigned decay rate delta{i} > 0 of x{i} "
+                                        "= (w, alpha, beta)(t,0) of each mode in the target system [1/s]",
+                                        **par))
+        root = ("sqrt(eps)", "sqrt(mu1)", "sqrt(mu2)")
+        for i in (1, 2, 3):
+            self.register_variable(Real(f"l{i}", description=f"observer gain L{i} > 0; the estimate of x{i} "
+                                        f"converges like exp(-L{i} t/{root[i - 1]}) [1/s]", **par))
+        self.register_variable(Boolean("control_enabled", description="true: apply the output feedback; "
+                                       "false: observer runs, loads are zero (open loop) [-]", **par))
+        self.register_variable(Integer("observer_nx", description="cells of each mode's observer grid on "
+                                       "(0,1); finer is more accurate and slower [-]", **par))
+        self.register_variable(Real("kernel_dx", description="grid step of the backstepping kernels "
+                                    "K, L, Phi (cached on disk) [dimensionless]", **par))
+
+        # Real families, contiguous value references: inputs, loads, diagnostics
+        self._vr_meas0 = len(self.vars)
+        for k, name in enumerate(MEASUREMENTS):
+            for j in range(NS):
+                self.register_variable(Real(
+                    f"{name}[{j + 1}]", causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
+                    start=0.0, description=f"{_MEAS_DOC[name]}, station j={j + 1} of {NS}, y_j=(j-1)L/{NS - 1}",
+                    getter=lambda k=k, j=j: float(self._meas[k, j]),
+                    setter=lambda v, k=k, j=j: self._set_meas(k, j, v)), nested=False)
+        self._vr_loads0 = len(self.vars)
+        load_doc = ("shear force U1(t, 1, y_j) at the actuated edge [dimensionless, scaled by E*I*/L1*^2]",
+                    "bending moment U2(t, 1, y_j) at the actuated edge [dimensionless, scaled by E*I*/L1*]",
+                    "twisting moment U3(t, 1, y_j) at the actuated edge [dimensionless, scaled by E*I*/L1*]")
+        out = dict(causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
+                   initial=Fmi2Initial.calculated)
+        for c in range(3):
+            for j in range(NS):
+                self.register_variable(Real(f"U{c + 1}[{j + 1}]", description=f"{load_doc[c]}, station j={j + 1}",
+                                            getter=lambda c=c, j=j: float(self._loads[c, j]), **out),
+                                       nested=False)
+        self._vr_diag0 = len(self.vars)
+        self.register_variable(Real("energy_hat", description="Omega_a of the estimated state (Corollary 1: "
+                                    "H1 norms of w, alpha, beta plus L2 norms of their rates) [dimensionless]",
+                                    getter=lambda: self._diagnostics()[0], **out))
+        for c, name in enumerate(("w", "alpha", "beta")):
+            for i in range(NXF):
+                for j in range(NS):
+                    self.register_variable(Real(
+                        f"{name}_hat[{i + 1},{j + 1}]",
+                        description=f"estimated {name}(t, x_i, y_j), x_i=(i-1)/{NXF - 1}, y_j=(j-1)L/{NS - 1}",
+                        getter=lambda c=c, i=i, j=j: float(self._diagnostics()[1][c, i, j]), **out),
+                        nested=False)
+        self._vr_end = len(self.vars)
+
+    # ------------------------------------------------------------------ variables
+    def _set_meas(self, k: int, j: int, v: float) -> None:
+        self._meas[k, j] = v
+        self._fresh_inputs = True
+
+    def _refresh_outputs(self) -> None:
+        # Before the first step, outputs follow the latest inputs (the first sample).
+        if self.core is not None and self._fresh_inputs and self.core.steps == 0:
+            self._loads = self.core.start(self._meas)
+            self._diag_stale = True
+            self._fresh_inputs = False
+
+    def _diagnostics(self) -> tuple[float, np.ndarray]:
+        if self.core is not None and self._diag_stale:
+            self._energy = self.core.estimated_energy()
+            self._fields = self.core.estimated_fields()
+            self._diag_stale = False
+        return self._energy, self._fields
+
+    def get_real(self, vrs):
+        v = np.asarray(vrs, dtype=np.int64)
+        if v.size == 0:
+            return []
+        lo, hi = int(v.min()), int(v.max())
+        if lo >= self._vr_meas0 and hi < self._vr_loads0:
+            return self._meas.ravel()[v - self._vr_meas0].tolist()
+        if lo >= self._vr_loads0:
+            try:
+                self._refresh_outputs()
+            except MeasurementError as exc:
+                self.log(str(exc), Fmi2Status.error)
+                raise
+            if hi < self._vr_diag0:
+                return self._loads.ravel()[v - self._vr_loads0].tolist()
+            energy, fields = self._diagnostics()
+            table = np.concatenate([self._loads.ravel(), [energy], fields.ravel()])
+            return table[v - self._vr_loads0].tolist()
+        return super().get_real(vrs)
+
+    def set_real(self, vrs, values):
+        v = np.asarray(vrs, dtype=np.int64)
+        if v.size and v.min() >= self._vr_meas0 and v.max() < self._vr_loads0:
+            self._meas.ravel()[v - self._vr_meas0] = values
+            self._fresh_inputs = True
+            return
+        super().set_real(vrs, values)
+
+    # ------------------------------------------------------------------ FMI calls
+    def _settings(self) -> ControllerSettings:
+        params = PlateParameters(**{name: getattr(self, name) for name in _PLATE_DOC})
+        return ControllerSettings(
+            params=params, N=self.N, delta=(self.delta1, self.delta2, self.delta3),
+            l=(self.l1, self.l2, self.l3), control_enabled=bool(self.control_enabled), stations=NS,
+            field_rows=NXF, observer_nx=self.observer_nx, kernel_dx=self.kernel_dx)
+
+    def exit_initialization_mode(self) -> None:
+        # Invalid parameters raise here with a message that names them (fmi2Error to the host).
+        try:
+            settings = self._settings()
+            # dt is not known before the first doStep: 1 ms (the paper's) until then
+            self.core = PlateControllerCore(settings, dt=1e-3)
+        except Exception as exc:
+            self.log(f"PlateController initialization failed: {exc}", Fmi2Status.error)
+            raise
+        self._fresh_inputs = True
+        self._diag_stale = True
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        core = self.core
+        if core is None:
+            self.log("doStep before initialization", Fmi2Status.error)
+            return False
+        if not (math.isfinite(step_size) and step_size > 0):
+            self.log(f"doStep: step size {step_size!r} must be > 0", Fmi2Status.error)
+            return False
+        try:
+            if abs(step_size - core.dt) > 1e-9 * core.dt:
+                core.set_dt(step_size)   # exact re-discretization (cached on disk)
+            loads = core.step(self._meas)
+        except MeasurementError as exc:
+            self.log(f"doStep at t = {current_time:.6g}: {exc}", Fmi2Status.error)
+            return False
+        self._loads = loads
+        self._fresh_inputs = False
+        self._diag_stale = True
+        self._time = current_time + step_size
+        return True
+
+    # ------------------------------------------------------------------ FMU state
+    def _get_fmu_state(self) -> dict:
+        return {"core": None if self.core is None else self.core.get_state(), "meas": self._meas.copy(),
+                "loads": self._loads.copy(), "fresh": self._fresh_inputs, "time": self._time}
+
+    def _set_fmu_state(self, state: dict) -> None:
+        if state["core"] is not None:
+            if self.core is None:
+                self.core = PlateControllerCore(self._settings(), dt=1e-3)
+            self.core.set_state(state["core"])
+        self._meas = np.array(state["meas"], dtype=float)
+        self._loads = np.array(state["loads"], dtype=float)
+        self._fresh_inputs = bool(state["fresh"])
+        self._time = float(state["time"])
+        self._diag_stale = True
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: dict) -> bytes:
+        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes) -> dict:
+        return pickle.loads(data)
