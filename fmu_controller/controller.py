@@ -217,7 +217,7 @@ class PlateControllerCore:
         if not np.isfinite(meas).all():
             i, j = np.argwhere(~np.isfinite(meas))[0]
             raise MeasurementError(
-                f"measurement {MEASUREMENTS[i]}[{j + 1}] = {meas[i, j]!r} is not finite; the controller "
+                f"measurement {MEASUREMENTS[i]}[{j + 1}] = {float(meas[i, j])!r} is not finite; the controller "
                 "refuses it (it would turn every load into NaN)")
         return (self._meas_map @ meas.ravel()).reshape(-1, 6)  # y = [Z(0), X] per mode
 
