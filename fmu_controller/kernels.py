@@ -1,0 +1,1016 @@
+"""Backstepping kernels K, L (on the triangle 0 <= y <= x <= 1) and Phi (on [0, 1]).
+
+The transformation (``eq_bactr``)::
+
+    sigma = Z - int_0^x K(x,y) Z(y) dy - int_0^x L(x,y) Y(y) dy - Phi(x) X
+
+maps the Riemann form of a mode (:mod:`fmu_controller.riemann`) to the target
+system ``sigma_t = Sigma sigma_x + Omega(x) sigma``, ``sigma(1) = 0``,
+``X' = E1 X + Sigma sigma(0)``, ``E1 = -diag(delta)``, if (``eq_kernel``)::
+
+    Sigma K_x + K_y Sigma = K Gzz(y) + L Gyz(y) - Omega(x) K - F14(x,y)
+                            + int_y^x K(x,s) F14(s,y) + L(x,s) F24(s,y) ds
+    Sigma L_x - L_y Sigma = K Gzy(y) + L Gyy(y) - Omega(x) L - F15(x,y)
+                            + int_y^x K(x,s) F15(s,y) + L(x,s) F25(s,y) ds
+    Sigma Phi' = Phi A - F13 - Omega Phi + L(x,0) Sigma D + int_0^x K F13 + L F23 dy
+
+with ``Sigma L(x,x) + L(x,x) Sigma = -Gzy(x)``,
+``Sigma K(x,x) - K(x,x) Sigma = -Gzz(x) + Omega(x)``,
+``K(x,0) Sigma - L(x,0) Sigma C = Phi(x) Sigma`` and
+``Phi(0) = Sigma^-1 (-diag(delta) - A)`` (the paper's ``eq_ker`` has ``-n pi``
+in entry (3,2); the correct value is ``-n pi / L``). The derivation is in
+``docs/kernels.md``.
+
+Numerical method
+----------------
+A marching semi-Lagrangian scheme in x: every entry ``K_ij`` (``L_ij``) is
+carried along its characteristic ``dx : dy = lambda_i : lambda_j``
+(``lambda_i : -lambda_j``) from the previous x-level (cubic Lagrange
+interpolation at the foot) or from the boundary it meets inside the step
+(``y = 0`` for ``K_ij``, ``j > i``; the diagonal for ``L``), with the
+trapezoidal rule (Heun predictor, two corrections) for the right-hand side.
+The Volterra terms are trapezoidal sums on the level; ``Phi`` is integrated by
+the trapezoidal rule. Rows are coupled only through ``Omega K`` with rows below,
+so all rows march together.
+
+The entries ``K_ij``, ``j < i``, whose diagonal datum and ``y = 0`` datum
+disagree at the origin (``K_21`` and ``K_32``) jump by a constant ``J_ij``
+across their own characteristic through the origin, ``y = (lambda_j/lambda_i) x``
+(constant because ``Gzz`` has a zero diagonal, so the jump does not feed
+itself). The solver writes ``K_ij = Kc_ij + J_ij H(y - (lambda_j/lambda_i) x)``
+with a continuous ``Kc``; the Heaviside part enters the other equations as a
+known discontinuous source, which is integrated exactly over the part of each
+characteristic step that lies above the line, and as exact (Gauss) integrals in
+the Volterra terms. What remains are kinks on the three lines
+``y = (lambda_j/lambda_i) x``, ``j < i``: values on them are carried as extra
+"line nodes", interpolation never crosses a line and a step that crosses one
+is split there. The gains and the L2 residual converge at second order
+(``tests/test_kernels.py``, ``docs/kernels.md``).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fmu_controller.riemann import RiemannModel
+from fmu_plate.parameters import ParameterError, PlateParameters, check_mode
+
+__all__ = [
+    "SOLVER_VERSION",
+    "StateFeedbackDesign",
+    "Jump",
+    "KernelResiduals",
+    "KernelSolution",
+    "FeedbackGains",
+    "solve_kernels",
+    "kernel_residuals",
+    "feedback_gains",
+    "default_cache_dir",
+]
+
+#: Bumped whenever the discretization changes; part of the cache key.
+SOLVER_VERSION = "sl-cubic-heun-1"
+
+_GAUSS_X, _GAUSS_W = np.polynomial.legendre.leggauss(8)
+
+
+@dataclass(frozen=True)
+class StateFeedbackDesign:
+    """Design of the state feedback: the assigned decay rates of ``X``.
+
+    Parameters
+    ----------
+    delta : tuple of 3 floats
+        ``(delta1, delta2, delta3)``, each finite and > 0. The closed loop has
+        ``X' = -diag(delta) X`` once the target state ``sigma`` has vanished
+        (``t >= sqrt(eps)``), so ``x_i(t) ~ exp(-delta_i t)``.
+    """
+
+    delta: tuple[float, float, float] = (5.0, 5.0, 5.0)
+
+    def __post_init__(self) -> None:
+        try:
+            vals = tuple(self.delta)
+        except TypeError as exc:
+            raise ParameterError(f"delta = {self.delta!r} must be a sequence of 3 numbers") from exc
+        if len(vals) != 3:
+            raise ParameterError(f"delta = {self.delta!r} must have exactly 3 entries (delta1, delta2, delta3)")
+        out = []
+        for i, v in enumerate(vals, start=1):
+            if isinstance(v, bool):
+                raise ParameterError(f"delta{i} = {v!r} must be a number > 0")
+            try:
+                f = float(v)
+            except (TypeError, ValueError) as exc:
+                raise ParameterError(f"delta{i} = {v!r} is not a number; it must be finite and > 0") from exc
+            if not math.isfinite(f):
+                raise ParameterError(f"delta{i} = {f!r} must be finite (a decay rate > 0)")
+            if f <= 0.0:
+                raise ParameterError(
+                    f"delta{i} = {f!r} must be > 0: it is the assigned decay rate of x{i} "
+                    "(E1 = -diag(delta) must be Hurwitz)"
+                )
+            out.append(f)
+        object.__setattr__(self, "delta", tuple(out))
+
+
+@dataclass(frozen=True)
+class Jump:
+    """A jump of ``K_ij`` (0-based ``i > j``) across ``y = slope * x``.
+
+    ``value`` is ``K_ij(above) - K_ij(below)``, constant along the line.
+    """
+
+    i: int
+    j: int
+    slope: float
+    value: float
+
+
+@dataclass(frozen=True)
+class KernelResiduals:
+    """Residuals of the kernel equations, computed from the solution alone.
+
+    PDE residuals use centred differences on the grid and trapezoidal
+    quadrature (the Heaviside parts exactly), at interior points whose stencil
+    stays at least two cells away from the lines ``y = (lambda_j/lambda_i) x``
+    where the kernels jump or have kinks. Every value is a maximum of absolute
+    values; ``scale`` is the largest kernel entry, for relative statements.
+    """
+
+    pde_K: float
+    pde_L: float
+    ode_Phi: float
+    pde_rms: float
+    bc_L_diagonal: float
+    bc_K_diagonal: float
+    bc_y0: float
+    bc_Phi0: float
+    omega_definition: float
+    jumps_measured: tuple[float, ...]
+    jumps_predicted: tuple[float, ...]
+    scale: float
+
+    @property
+    def pde_max(self) -> float:
+        """Largest PDE/ODE residual (the 'kernel residual' of the benchmark)."""
+        return max(self.pde_K, self.pde_L, self.ode_Phi)
+
+    @property
+    def bc_max(self) -> float:
+        return max(self.bc_L_diagonal, self.bc_K_diagonal, self.bc_y0, self.bc_Phi0, self.omega_definition)
+
+    def as_dict(self) -> dict:
+        d = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        d["jumps_measured"] = list(self.jumps_measured)
+        d["jumps_predicted"] = list(self.jumps_predicted)
+        d["pde_max"] = self.pde_max
+        d["bc_max"] = self.bc_max
+        return d
+
+
+@dataclass(frozen=True)
+class KernelSolution:
+    """Kernels of one mode on the grid ``x_m = m/N``.
+
+    Attributes
+    ----------
+    params, n, design :
+        What the kernels were computed for.
+    x : ndarray (N+1,)
+        Grid in x and in y (the same nodes).
+    Kc : ndarray (N+1, N+1, 3, 3)
+        Continuous part of ``K``: ``K(x_m, y_k) = Kc[m, k] + sum of jumps``.
+        Entries with ``k > m`` (outside the triangle) are NaN.
+    K, L : ndarray (N+1, N+1, 3, 3)
+        The kernels at the nodes (a node exactly on a jump line takes the
+        value below the line); NaN outside the triangle.
+    Phi : ndarray (N+1, 3, 3)
+    Omega : ndarray (N+1, 3, 3)
+        Strictly upper triangular target coupling ``omega_ij(x)``.
+    jumps : tuple of Jump
+    gain_K, gain_L : ndarray (N+1, 3, 3)
+        ``K(1, y_k)``, ``L(1, y_k)``; ``gain_Kc`` is the continuous part.
+    gain_Phi : ndarray (3, 3)
+    residuals : KernelResiduals
+    solve_s : float
+        Wall time of the solve (without the residual evaluation).
+    """
+
+    params: PlateParameters
+    n: int
+    design: StateFeedbackDesign
+    x: np.ndarray
+    Kc: np.ndarray
+    L: np.ndarray
+    Phi: np.ndarray
+    Omega: np.ndarray
+    jumps: tuple[Jump, ...]
+    residuals: KernelResiduals
+    solve_s: float
+    K: np.ndarray = field(repr=False)
+
+    @property
+    def N(self) -> int:
+        return self.x.size - 1
+
+    @property
+    def dx(self) -> float:
+        return 1.0 / self.N
+
+    @property
+    def gain_K(self) -> np.ndarray:
+        return self.K[-1]
+
+    @property
+    def gain_Kc(self) -> np.ndarray:
+        return self.Kc[-1]
+
+    @property
+    def gain_L(self) -> np.ndarray:
+        return self.L[-1]
+
+    @property
+    def gain_Phi(self) -> np.ndarray:
+        return self.Phi[-1]
+
+    def gains(self) -> "FeedbackGains":
+        """The part the control law needs (``x = 1``)."""
+        return FeedbackGains(
+            params=self.params, n=self.n, design=self.design, y=self.x.copy(),
+            Kc=self.Kc[-1].copy(), L=self.L[-1].copy(), Phi=self.Phi[-1].copy(), jumps=self.jumps,
+            solve_s=self.solve_s, kernel_residual=self.residuals.pde_max, from_cache=False,
+        )
+
+
+@dataclass(frozen=True)
+class FeedbackGains:
+    """``K(1, .)``, ``L(1, .)``, ``Phi(1)`` of one mode (what :mod:`state_feedback` needs).
+
+    ``K(1, y) = Kc(y) + sum_jumps J H(y - slope)``: ``Kc`` is continuous and
+    piecewise smooth on the nodes ``y``; the jumps sit at ``y = slope``.
+    """
+
+    params: PlateParameters
+    n: int
+    design: StateFeedbackDesign
+    y: np.ndarray
+    Kc: np.ndarray
+    L: np.ndarray
+    Phi: np.ndarray
+    jumps: tuple[Jump, ...]
+    solve_s: float
+    kernel_residual: float
+    from_cache: bool = False
+
+    @property
+    def dx(self) -> float:
+        return 1.0 / (self.y.size - 1)
+
+    def K_at(self, y: np.ndarray) -> np.ndarray:
+        """``K(1, y)`` at arbitrary points (linear interpolation of ``Kc`` plus jumps)."""
+        y = np.asarray(y, dtype=float)
+        out = np.empty(y.shape + (3, 3))
+        for i in range(3):
+            for j in range(3):
+                out[..., i, j] = np.interp(y, self.y, self.Kc[:, i, j])
+        for jp in self.jumps:
+            out[..., jp.i, jp.j] += jp.value * (y > jp.slope)
+        return out
+
+    def L_at(self, y: np.ndarray) -> np.ndarray:
+        y = np.asarray(y, dtype=float)
+        out = np.empty(y.shape + (3, 3))
+        for i in range(3):
+            for j in range(3):
+                out[..., i, j] = np.interp(y, self.y, self.L[:, i, j])
+        return out
+
+
+# --------------------------------------------------------------------------- helpers
+def _validate(params: PlateParameters, n: object, design: StateFeedbackDesign, dx: float) -> tuple[int, int]:
+    if not isinstance(params, PlateParameters):
+        raise ParameterError(f"params = {params!r} must be a PlateParameters instance")
+    if not isinstance(design, StateFeedbackDesign):
+        raise ParameterError(f"design = {design!r} must be a StateFeedbackDesign instance")
+    n = check_mode(n)
+    try:
+        dxf = float(dx)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"dx = {dx!r} is not a number") from exc
+    if not (math.isfinite(dxf) and 0.0 < dxf <= 0.25):
+        raise ParameterError(f"dx = {dx!r} must be finite and in (0, 0.25] (at least 4 cells on [0, 1])")
+    N = int(math.ceil(1.0 / dxf - 1e-9))
+    if params.riemann_weight_max > 1e6:
+        warnings.warn(
+            f"Riemann weight exp(sqrt(eps) c1bar) = {params.riemann_weight_max:.3g} at x = 1: the "
+            "kernels (and the gains) span that many orders of magnitude and lose accuracy "
+            "(NOTES section 2)", RuntimeWarning, stacklevel=3)
+    return n, N
+
+
+def _lagrange_points(pos: np.ndarray, vals: np.ndarray, t: np.ndarray, E: np.ndarray, npt: int = 4) -> np.ndarray:
+    """Lagrange interpolation on sorted nodes ``pos`` with ``vals[node, entry, q]``.
+
+    Point ``r`` (position ``t[r]``) belongs to entry ``E[r]``; the ``npt``
+    consecutive nodes around it are used (fewer if there are fewer).
+    """
+    npt = min(npt, pos.size)
+    i0 = np.clip(np.searchsorted(pos, t) - npt // 2, 0, pos.size - npt)
+    idx = i0[:, None] + np.arange(npt)[None, :]
+    P = pos[idx]
+    out = np.zeros((t.size, vals.shape[-1]))
+    for q in range(npt):
+        w = np.ones_like(t)
+        for l in range(npt):
+            if l != q:
+                w = w * (t - P[:, l]) / (P[:, q] - P[:, l])
+        out += w[:, None] * vals[idx[:, q], E]
+    return out
+
+
+def _segments(m: int, walls: np.ndarray):
+    """Split level m at the lines ``walls`` (units of h): node positions and sources per segment.
+
+    Each segment runs from one wall (or the end node 0) to the next (or the
+    end node m). Its nodes are its two bounding nodes (a line node or an end
+    grid node) and the grid nodes inside that keep half a cell from a line,
+    so interpolation never crosses a line and stays well conditioned.
+    Returns a list of ``(lo, hi, pos, src)`` where ``src >= 0`` is a grid
+    index and ``src < 0`` encodes line ``-src - 1``.
+    """
+    order = np.argsort(walls)
+    bounds = [(0.0, 0)] + [(float(walls[l]), -int(l) - 1) for l in order] + [(float(m), m)]
+    segs = []
+    for (lo, slo), (hi, shi) in zip(bounds[:-1], bounds[1:]):
+        g = np.arange(m + 1)
+        clo = 0.5 if slo < 0 else 0.0
+        chi = 0.5 if shi < 0 else 0.0
+        inner = g[(g > lo + clo) & (g < hi - chi)] if hi > lo else g[:0]
+        pos = np.concatenate([[lo], inner.astype(float), [hi]]) if hi > lo else np.array([lo])
+        src = np.concatenate([[slo], inner, [shi]]) if hi > lo else np.array([slo])
+        segs.append((lo, hi, pos, src))
+    return segs
+
+
+def _segment_gather(Vg: np.ndarray, Vl: np.ndarray, segs: list, t: np.ndarray) -> np.ndarray:
+    """Interpolate level data at feet ``t[r, e]`` without ever interpolating across a line.
+
+    ``Vg[k, e, q]`` are the grid values of level m (k = 0..m) of entry ``e``,
+    ``Vl[l, e, q]`` the values on the lines; ``segs`` from :func:`_segments`.
+    """
+    m = Vg.shape[0] - 1
+    shp = t.shape
+    if m == 0:
+        return np.broadcast_to(Vg[0], shp + Vg.shape[-1:]).copy()
+    tf = np.clip(t, 0.0, float(m)).ravel()
+    E = np.broadcast_to(np.arange(shp[1])[None, :], shp).ravel()
+    out = np.empty((tf.size, Vg.shape[-1]))
+    done = np.zeros(tf.size, bool)
+    for lo, hi, pos, src in segs:
+        sel = (~done) & (tf >= lo) & (tf <= hi)
+        if not np.any(sel):
+            continue
+        vals = np.where((src >= 0)[:, None, None], Vg[np.maximum(src, 0)], Vl[np.maximum(-src - 1, 0)])
+        out[sel] = _lagrange_points(pos, vals, tf[sel], E[sel])
+        done |= sel
+    return out.reshape(shp + Vg.shape[-1:])
+
+
+class _WallValues:
+    """Values on the lines of a function that is continuous there (kinked): ``(n_lines, ...)``.
+
+    One-sided cubic extrapolation from the larger neighbouring segment (its
+    grid nodes only). Not transported from step to step, so it cannot amplify.
+    The weights depend on the level only and are built once per level.
+    """
+
+    def __init__(self, m: int, walls: np.ndarray, segs: list | None = None) -> None:
+        self.m = m
+        self.nl = walls.size
+        self.W = np.zeros((walls.size, m + 1))
+        if m == 0:
+            self.W[:, 0] = 1.0
+            return
+        segs = _segments(m, walls) if segs is None else segs
+        for l in range(walls.size):
+            best = None
+            for lo, hi, pos, src in segs:
+                if -l - 1 in src:
+                    g = src[src >= 0]
+                    if best is None or g.size > best[1].size:
+                        best = (lo == walls[l], g)
+            left_is_wall, g = best
+            g = g[:4] if left_is_wall else g[-4:]
+            if g.size == 0:       # lines closer than a cell to each other and to the ends (first steps)
+                g = np.unique(np.clip(np.arange(int(walls[l]) - 1, int(walls[l]) + 3), 0, m))
+            for q in range(g.size):
+                w = 1.0
+                for r in range(g.size):
+                    if r != q:
+                        w *= (walls[l] - g[r]) / (g[q] - g[r])
+                self.W[l, g[q]] += w
+
+    def __call__(self, Vg: np.ndarray) -> np.ndarray:
+        return (self.W @ Vg.reshape(self.m + 1, -1)).reshape((self.nl,) + Vg.shape[1:])
+
+
+def _kink_crossings(phi0: list, phi1: list, valid: np.ndarray):
+    """Parameters ``tau`` in (0, 1) where a step crosses each line (1 where it does not)."""
+    taus = []
+    for p0, p1 in zip(phi0, phi1):
+        cross = valid & ((p0 > 0.0) != (p1 > 0.0)) & (np.abs(p1) > 1e-14) & (np.abs(p0) > 1e-14)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            taus.append(np.where(cross, p0 / (p0 - p1), 1.0))
+    return np.array(taus)
+
+
+class _SplitTrapezoid:
+    """``int_0^1 R dt`` by the trapezoidal rule split at the kinks ``tau[l]`` (values ``Rc[l]``).
+
+    ``R`` is continuous but kinked where the step crosses a line; one
+    trapezoid across the kink would leave an O(h^2) error that differs from
+    node to node. Non-crossings carry ``tau = 1`` (zero length). The ordering
+    is fixed per step, the values change with the corrector sweeps.
+    """
+
+    def __init__(self, tau: np.ndarray) -> None:
+        self.n = tau.shape[0]
+        if self.n:
+            self.order = np.argsort(tau, axis=0)
+            T = np.take_along_axis(tau, self.order, axis=0)
+            t = np.concatenate([np.zeros((1,) + T.shape[1:]), T, np.ones((1,) + T.shape[1:])])
+            self.dt = t[1:] - t[:-1]
+
+    def __call__(self, R0: np.ndarray, R1: np.ndarray, Rc: np.ndarray) -> np.ndarray:
+        if self.n == 0:
+            return 0.5 * (R0 + R1)
+        V = np.take_along_axis(Rc, self.order, axis=0)
+        v = np.concatenate([R0[None], V, R1[None]])
+        return 0.5 * np.sum(self.dt * (v[1:] + v[:-1]), axis=0)
+
+
+def _crossing_fraction(phi0, phi1):
+    """For ``int_0^1 H(phi(t)) c(t) dt`` with linear ``phi`` and ``c``: returns ``(length, midpoint)``.
+
+    The integral is then ``length * (c0 + midpoint * (c1 - c0))``, exact.
+    """
+    above0 = phi0 > 0.0
+    above1 = phi1 > 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = np.where(above0 != above1, phi0 / (phi0 - phi1), 0.0)
+    ta = np.where(above0 & above1, 0.0, np.where(above1, tau, 0.0))
+    tb = np.where(above0 & above1, 1.0, np.where(above1, 1.0, np.where(above0, tau, 0.0)))
+    return tb - ta, 0.5 * (ta + tb)
+
+
+class _Setup:
+    """Coefficients on the grid, shared by the solver and the residual check."""
+
+    def __init__(self, model: RiemannModel, N: int) -> None:
+        self.model = model
+        self.N = N
+        self.h = 1.0 / N
+        x = np.linspace(0.0, 1.0, N + 1)
+        self.x = x
+        self.lam = model.lam.copy()
+        self.Sig = model.Sigma
+        self.Sinv = np.diag(1.0 / self.lam)
+        self.Gzz, self.Gzy = model.Gzz(x), model.Gzy(x)
+        self.Gyz, self.Gyy = model.Gyz(x), model.Gyy(x)
+        self.F13, self.F23 = model.F13(x), model.F23(x)
+        XX, YY = np.meshgrid(x, x, indexing="ij")
+        tri = (np.arange(N + 1)[:, None] >= np.arange(N + 1)[None, :])[..., None, None]
+        self.tri = tri[..., 0, 0]
+        self.F14full, self.F15full = model.F14(XX, YY), model.F15(XX, YY)
+        self.F24full, self.F25full = model.F24(XX, YY), model.F25(XX, YY)
+        self.F14 = np.where(tri, self.F14full, 0.0)
+        self.F15 = np.where(tri, self.F15full, 0.0)
+        self.F24 = np.where(tri, self.F24full, 0.0)
+        self.F25 = np.where(tri, self.F25full, 0.0)
+        lam = self.lam
+        self.lsum = lam[:, None] + lam[None, :]
+        self.ldif = lam[:, None] - lam[None, :]
+        self.Ldiag = -self.Gzy / self.lsum                    # L(x,x)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.Kdiag = np.where(np.tril(np.ones((3, 3)), -1).astype(bool), -self.Gzz / self.ldif, 0.0)
+        self.SigD = self.Sig @ model.D
+        self.SigC = self.Sig @ model.C
+
+    def K_y0(self, Phi: np.ndarray, L0: np.ndarray) -> np.ndarray:
+        """``K(x,0)`` from ``K(x,0) Sigma - L(x,0) Sigma C = Phi Sigma``."""
+        return (Phi @ self.Sig + L0 @ self.SigC) @ self.Sinv
+
+    def jumps(self, Phi0: np.ndarray) -> tuple[Jump, ...]:
+        K0 = self.K_y0(Phi0, self.Ldiag[0])
+        out = []
+        for i in range(3):
+            for j in range(i):
+                J = self.Kdiag[0, i, j] - K0[i, j]
+                scale = max(1.0, abs(self.Kdiag[0, i, j]), abs(K0[i, j]))
+                if abs(J) > 1e-13 * scale:
+                    out.append(Jump(i, j, float(self.lam[j] / self.lam[i]), float(J)))
+        return tuple(out)
+
+    def jump_integrals(self, jumps: tuple[Jump, ...]):
+        """Heaviside parts of the Volterra terms, exactly (Gauss) on the grid.
+
+        Returns ``JK[a,k] = sum_jumps J e_i (int_{max(y_k, r x_a)}^{x_a} F14(s, y_k) ds)[j, :]``,
+        the same ``JL`` with F15, and ``JP[a] = sum J e_i (int_{r x_a}^{x_a} F13(y) dy)[j, :]``.
+        """
+        N, x, m = self.N, self.x, self.model
+        JK = np.zeros((N + 1, N + 1, 3, 3))
+        JL = np.zeros_like(JK)
+        JP = np.zeros((N + 1, 3, 3))
+        XX, YY = np.meshgrid(x, x, indexing="ij")
+        for jp in jumps:
+            lo = np.maximum(YY, jp.slope * XX)
+            half = 0.5 * np.maximum(XX - lo, 0.0)
+            s = lo[..., None] + half[..., None] * (1.0 + _GAUSS_X)
+            yb = np.broadcast_to(YY[..., None], s.shape)
+            w = (half[..., None] * _GAUSS_W)[..., None]
+            JK[:, :, jp.i, :] += jp.value * np.sum(w * m.F14(s, yb)[..., jp.j, :], axis=2)
+            JL[:, :, jp.i, :] += jp.value * np.sum(w * m.F15(s, yb)[..., jp.j, :], axis=2)
+            lo1 = jp.slope * x
+            half1 = 0.5 * (x - lo1)
+            y1 = lo1[:, None] + half1[:, None] * (1.0 + _GAUSS_X)
+            JP[:, jp.i, :] += jp.value * np.sum((half1[:, None] * _GAUSS_W)[..., None] * m.F13(y1)[..., jp.j, :],
+                                                axis=1)
+        JK *= self.tri[..., None, None]
+        JL *= self.tri[..., None, None]
+        return JK, JL, JP
+
+
+# --------------------------------------------------------------------------- the solver
+def _omega(S: _Setup, Kdd: np.ndarray, Gzz_x: np.ndarray) -> np.ndarray:
+    """``omega_ij = (lambda_i - lambda_j) K_ij(x,x) + Gzz_ij(x)`` for ``i < j``."""
+    return np.triu(S.ldif * Kdd + Gzz_x, 1)
+
+
+def _volterra_factors(F: np.ndarray, tol: float = 1e-12):
+    """Write each entry of ``F[a, k, p, j]`` (all a, k) as ``f[a, p, j] g[k, p, j]`` if it is rank one.
+
+    The Riemann coefficients ``F14..F25`` are products of a function of x and
+    a function of y, which turns the Volterra sums into cumulative sums
+    (O(N) per level instead of O(N^2)). Returns ``None`` if any entry is not
+    separable (then the dense path is used).
+    """
+    f = np.zeros((F.shape[0], 3, 3))
+    g = np.zeros((F.shape[1], 3, 3))
+    for p in range(3):
+        for j in range(3):
+            M = F[:, :, p, j]
+            amax = np.max(np.abs(M))
+            if amax == 0.0:
+                continue
+            a, k = np.unravel_index(np.argmax(np.abs(M)), M.shape)
+            fa, gk = M[:, k] / M[a, k], M[a, :]
+            if np.max(np.abs(M - np.outer(fa, gk))) > tol * amax:
+                return None
+            f[:, p, j], g[:, p, j] = fa, gk
+    return f, g
+
+
+def _march(S: _Setup, Phi0: np.ndarray, jumps: tuple[Jump, ...], n_corr: int = 2):
+    N, h, lam, model = S.N, S.h, S.lam, S.model
+    JK, JL, JP = S.jump_integrals(jumps)
+    nl = len(jumps)
+    nq = 2 + nl                                # stacked per node: value, R, forcing coefficients
+    Kc = np.full((N + 1, N + 1, 3, 3), np.nan)
+    L = np.full_like(Kc, np.nan)
+    Phi = np.zeros((N + 1, 3, 3))
+    SK = np.zeros((N + 1, N + 1, 3, 3, nq))   # [Kc, RK, CK_1..] on the grid
+    SL = np.zeros_like(SK)
+    RP = np.zeros((N + 1, 3, 3))
+    Om = np.zeros((N + 1, 3, 3))
+
+    # Every K_ij, j < i, is continuous but kinked along its own characteristic through the origin
+    # (and K_21, K_32 also jump there; that part is in the jumps). The other kernels are kinked
+    # where they cross these lines. Interpolating across a kink costs O(h) at every crossing, so
+    # values ON the lines are carried as extra nodes ("line nodes") and no interpolation stencil
+    # crosses a line. Lines that coincide (special speed ratios) are merged.
+    slopes = []
+    for i in range(3):
+        for j in range(i):
+            sl = lam[j] / lam[i]
+            if all(abs(sl - o) > 1e-12 for o in slopes):
+                slopes.append(sl)
+    slopes = np.array(sorted(slopes))
+    nL = slopes.size
+    LK = np.zeros((N + 1, nL, 3, 3, nq))      # line nodes, same stacking
+    LLn = np.zeros_like(LK)
+
+    fac = [_volterra_factors(F) for F in (S.F14full, S.F24full, S.F15full, S.F25full)]
+    separable = all(x is not None for x in fac)
+    if separable:
+        # f_all[a, src, p, tgt, j], g_all[k, src, p, tgt, j]: src in (K, L) integrands,
+        # tgt in (K, L) equations: (K,K) = F14, (L,K) = F24, (K,L) = F15, (L,L) = F25
+        f_all = np.zeros((N + 1, 2, 3, 2, 3))
+        g_all = np.zeros_like(f_all)
+        for (src, tgt), (f, g) in zip([(0, 0), (1, 0), (0, 1), (1, 1)], fac):
+            f_all[:, src, :, tgt, :], g_all[:, src, :, tgt, :] = f, g
+    else:
+        big = np.zeros((N + 1, 2, 3, N + 1, 2, 3))
+        big[:, 0, :, :, 0, :] = S.F14.transpose(0, 2, 1, 3)
+        big[:, 1, :, :, 0, :] = S.F24.transpose(0, 2, 1, 3)
+        big[:, 0, :, :, 1, :] = S.F15.transpose(0, 2, 1, 3)
+        big[:, 1, :, :, 1, :] = S.F25.transpose(0, 2, 1, 3)
+        Fraw = big.reshape(6 * (N + 1), 6 * (N + 1)).copy()
+        wdiag = np.ones((N + 1, N + 1))
+        np.fill_diagonal(wdiag, 0.5)
+        Fw = Fraw * (h * np.repeat(np.repeat(wdiag, 6, axis=0), 6, axis=1))
+
+    def volterra(m: int, Kv: np.ndarray, Lv: np.ndarray):
+        """Trapezoidal ``int_{y_k}^{x_m} K(x,s) F(s,y_k) + L(x,s) G(s,y_k) ds`` for both equations."""
+        if separable:
+            V = np.stack([Kv, Lv], axis=2)                                   # (a, i, src, p)
+            T = V[:, :, :, :, None, None] * f_all[:m + 1, None]               # (a, i, src, p, tgt, j)
+            C = np.cumsum(T[::-1], axis=0)[::-1] - 0.5 * T - 0.5 * T[m][None]  # trapezoid over a >= k
+            I = h * np.einsum("kisptj,ksptj->kitj", C, g_all[:m + 1])
+            return I[:, :, 0], I[:, :, 1]
+        n6 = 6 * (m + 1)
+        V = np.concatenate([Kv, Lv], axis=2).transpose(1, 0, 2).reshape(3, n6)
+        I = (V @ Fw[:n6, :n6]) - V[:, 6 * m:] @ (Fraw[6 * m:n6, :n6] * 0.5 * h)
+        I = I.reshape(3, m + 1, 2, 3)
+        return I[:, :, 0, :].transpose(1, 0, 2), I[:, :, 1, :].transpose(1, 0, 2)
+
+    def forcing(Gzz_y: np.ndarray, Gzy_y: np.ndarray, Om_m: np.ndarray):
+        """Coefficients of the Heaviside sources at points with the given ``Gzz(y)``, ``Gzy(y)``.
+
+        Jump (p, q) adds J Gzz(y)[q, :] to row p of the K equations, J Gzy(y)[q, :] to row p of
+        the L equations (from K Gzz, K Gzy), and -J omega_ip(x) to K_iq, i < p (from Omega K).
+        """
+        ck = np.zeros((nl, Gzz_y.shape[0], 3, 3))
+        cl = np.zeros_like(ck)
+        for l, jp in enumerate(jumps):
+            ck[l, :, jp.i, :] = jp.value * Gzz_y[:, jp.j, :]
+            cl[l, :, jp.i, :] = jp.value * Gzy_y[:, jp.j, :]
+            for i in range(jp.i):
+                ck[l, :, i, jp.j] -= jp.value * Om_m[i, jp.i]
+        return ck, cl
+
+    def rhs(m: int, Kv: np.ndarray, Lv: np.ndarray, Ph: np.ndarray):
+        """Continuous right-hand sides on grid level m (nodes 0..m) and the forcing coefficients."""
+        ks = np.arange(m + 1)
+        Om_m = _omega(S, Kv[m], S.Gzz[m])
+        IK, IL = volterra(m, Kv, Lv)
+        Rk = Kv @ S.Gzz[ks] + Lv @ S.Gyz[ks] - np.einsum("ip,kpj->kij", Om_m, Kv) - S.F14[m, ks] + IK + JK[m, ks]
+        Rl = Kv @ S.Gzy[ks] + Lv @ S.Gyy[ks] - np.einsum("ip,kpj->kij", Om_m, Lv) - S.F15[m, ks] + IL + JL[m, ks]
+        wy = np.full(m + 1, h)
+        wy[[0, m]] *= 0.5
+        if m == 0:
+            wy[:] = 0.0
+        Ix = np.einsum("k,kip,kpj->ij", wy, Kv, S.F13[ks]) + np.einsum("k,kip,kpj->ij", wy, Lv, S.F23[ks])
+        Rp = Ph @ model.A - S.F13[m] - Om_m @ Ph + Lv[0] @ S.SigD + Ix + JP[m]
+        ck, cl = forcing(S.Gzz[ks], S.Gzy[ks], Om_m)
+        return Rk, Rl, Rp, ck, cl, Om_m
+
+    def pack(V, R, C):
+        return np.concatenate([V[..., None], R[..., None], np.moveaxis(C, 0, -1)], axis=-1)
+
+    # ---- level 0
+    Phi[0] = Phi0
+    L[0, 0] = S.Ldiag[0]
+    Kc[0, 0] = S.K_y0(Phi0, S.Ldiag[0])
+    Rk, Rl, Rp, ck, cl, Om[0] = rhs(0, Kc[0, :1], L[0, :1], Phi[0])
+    SK[0, :1], SL[0, :1], RP[0] = pack(Kc[0, :1], Rk, ck), pack(L[0, :1], Rl, cl), Rp
+    LK[0] = SK[0, 0][None]
+    LLn[0] = SL[0, 0][None]
+
+    rK = lam[None, :] / lam[:, None]          # |dy/dx| along the characteristics of K_ij and L_ij
+    lower = np.tril(np.ones((3, 3), bool), -1)
+    jump_sub = np.zeros((3, 3))
+    for jp in jumps:
+        jump_sub[jp.i, jp.j] += jp.value
+    jslopes = np.array([jp.slope for jp in jumps])
+    Ia, Ja = np.arange(3)[None, :, None], np.arange(3)[None, None, :]
+
+    for m in range(N):
+        m1 = m + 1
+        x0, x1 = m * h, m1 * h
+        ng = m1 + 1
+        # heads: the grid nodes of level m1, then the line nodes
+        kh = np.concatenate([np.arange(ng, dtype=float), slopes * m1])[:, None, None]
+        nH = kh.shape[0]
+        shp = (nH, 3, 3)
+        grid0 = np.zeros(shp, bool)
+        grid0[0] = True
+        diag = np.zeros(shp, bool)
+        diag[m1] = True
+        walls0 = slopes * m
+        # ---- K: characteristics dx : dy = lam_i : lam_j
+        tK = kh - rK
+        fromy0_K = (tK < -1e-12) & ~grid0                   # meets y = 0 inside the step (j > i)
+        fromlvl_K = ~fromy0_K & ~grid0 & ~(diag & lower)
+        dsK = np.where(fromy0_K, kh * h / lam[None, :], h / lam[:, None])
+        thK = np.where(fromy0_K, 1.0 - kh / rK, 0.0)        # (x* - x_m)/h of the start on y = 0
+
+        xsK = np.where(fromy0_K, x0 + thK * h, x0)
+        ysK = np.where(fromy0_K, 0.0, np.maximum(tK, 0.0) * h)
+        # ---- L: characteristics dx : dy = lam_i : -lam_j
+        tL = kh + rK
+        fromdg_L = (tL > m + 1e-12) & ~diag                 # meets the diagonal inside the step
+        sL = (x1 - kh * h) / S.lsum
+        dsL = np.where(fromdg_L, sL, h / lam[:, None])
+        xsL = np.where(fromdg_L, x1 - lam[:, None] * sL, x0)
+        ysL = np.where(fromdg_L, xsL, np.minimum(tL, m) * h)
+        thL = np.where(fromdg_L, (xsL - x0) / h, 0.0)
+        # one gather for the feet of K and L (18 entries)
+        segs0 = _segments(m, walls0)
+        g = _segment_gather(np.concatenate([SK[m, :m1].reshape(m1, 9, nq), SL[m, :m1].reshape(m1, 9, nq)], axis=1),
+                            np.concatenate([LK[m].reshape(nL, 9, nq), LLn[m].reshape(nL, 9, nq)], axis=1), segs0,
+                            np.concatenate([np.maximum(tK, 0.0).reshape(nH, 9),
+                                            np.minimum(tL, float(m)).reshape(nH, 9)], axis=1))
+        gK = g[:, :9].reshape(nH, 3, 3, nq)
+        gL = g[:, 9:].reshape(nH, 3, 3, nq)
+        Gd = model.Gzy(np.where(fromdg_L, xsL, x1))
+        Ldg = -Gd[np.arange(nH)[:, None, None], Ia, Ja, Ia, Ja] / S.lsum       # L(x*, x*) exactly
+        # Heaviside level sets phi = y - s x (jump lines) at starts and heads
+        yh = np.broadcast_to(kh * h, shp)
+        phiK0 = [ysK - sl * xsK for sl in jslopes]
+        phiH = [yh - sl * x1 for sl in jslopes]
+        phiL0 = [ysL - sl * xsL for sl in jslopes]
+        # crossings of the kink lines inside the step (only for starts on level m: a start on a
+        # boundary is next to the origin, where all lines meet)
+        tauK = _kink_crossings([ysK - sl * xsK for sl in slopes], [yh - sl * x1 for sl in slopes],
+                               ~fromy0_K & fromlvl_K)
+        tauL = _kink_crossings([ysL - sl * xsL for sl in slopes], [yh - sl * x1 for sl in slopes],
+                               ~fromdg_L & ~diag)
+        thcK = (xsK + tauK * (x1 - xsK) - x0) / h     # (x_c - x_m)/h at the crossings
+        thcL = (xsL + tauL * (x1 - xsL) - x0) / h
+        splitK, splitL = _SplitTrapezoid(tauK), _SplitTrapezoid(tauL)
+        frK = [_crossing_fraction(a, b) for a, b in zip(phiK0, phiH)]
+        frL = [_crossing_fraction(a, b) for a, b in zip(phiL0, phiH)]
+        walls1 = _WallValues(m1, slopes * m1)
+        # Gzz, Gzy at the line heads (for their forcing coefficients)
+        yl = slopes * x1
+        Gzz_l, Gzy_l = model.Gzz(yl), model.Gzy(yl)
+
+        # initial guess of the head level: the level-m data
+        guessK = np.concatenate([SK[m, :m1], SK[m, m:m1], LK[m]], axis=0)
+        guessL = np.concatenate([SL[m, :m1], SL[m, m:m1], LLn[m]], axis=0)
+        RKh, CKh = guessK[..., 1], np.moveaxis(guessK[..., 2:], -1, 0)
+        RLh, CLh = guessL[..., 1], np.moveaxis(guessL[..., 2:], -1, 0)
+        RPh = RP[m]
+        for it in range(n_corr + 1):
+            Ph1 = Phi[m] + 0.5 * h * S.Sinv @ (RP[m] + RPh)
+            # L
+            Rs = np.where(fromdg_L, (1 - thL) * SL[m, m, ..., 1] + thL * RLh[m1], gL[..., 1])
+            Vs = np.where(fromdg_L, Ldg, gL[..., 0])
+            Rc = (1 - thcL) * LLn[m][:, None, :, :, 1] + thcL * RLh[ng:][:, None]
+            Rc = np.where(tauL < 1.0, Rc, RLh[None])
+            Lh = Vs + dsL * splitL(Rs, RLh, Rc)
+            for l in range(nl):
+                c0 = np.where(fromdg_L, (1 - thL) * SL[m, m, ..., 2 + l] + thL * CLh[l, m1], gL[..., 2 + l])
+                Lh = Lh + dsL * frL[l][0] * (c0 + frL[l][1] * (CLh[l] - c0))
+            Lh[m1] = S.Ldiag[m1]
+            # K
+            Ky0 = S.K_y0(Ph1, Lh[0])
+            Rs = np.where(fromy0_K, (1 - thK) * SK[m, 0, ..., 1] + thK * RKh[0], gK[..., 1])
+            # the y = 0 datum between the levels: cubic in x through levels m-2..m+1 (linear at
+            # the start); a linear one would leave O(h^2) errors that vary from node to node
+            if m >= 2:
+                nodes = (-2.0, -1.0, 0.0, 1.0)
+                vals = (Kc[m - 2, 0], Kc[m - 1, 0], Kc[m, 0], Ky0)
+                Vy0 = 0.0
+                for q, vq in enumerate(vals):
+                    w = 1.0
+                    for r_, nr in enumerate(nodes):
+                        if r_ != q:
+                            w = w * (thK - nr) / (nodes[q] - nr)
+                    Vy0 = Vy0 + w * vq
+            else:
+                Vy0 = (1 - thK) * Kc[m, 0] + thK * Ky0
+            Vs = np.where(fromy0_K, Vy0, gK[..., 0])
+            Rc = (1 - thcK) * LK[m][:, None, :, :, 1] + thcK * RKh[ng:][:, None]
+            Rc = np.where(tauK < 1.0, Rc, RKh[None])
+            Kh = Vs + dsK * splitK(Rs, RKh, Rc)
+            for l in range(nl):
+                c0 = np.where(fromy0_K, (1 - thK) * SK[m, 0, ..., 2 + l] + thK * CKh[l, 0], gK[..., 2 + l])
+                Kh = Kh + dsK * frK[l][0] * (c0 + frK[l][1] * (CKh[l] - c0))
+            Kh[0] = Ky0
+            Kh[m1] = np.where(lower, S.Kdiag[m1] - jump_sub, Kh[m1])
+            # right-hand sides at the head level; on the lines from one side (they are continuous)
+            Rk, Rl, RPh, ck, cl, Om1 = rhs(m1, Kh[:ng], Lh[:ng], Ph1)
+            Rk_l, Rl_l = walls1(np.stack([Rk, Rl], axis=1)).transpose(1, 0, 2, 3)
+            ck_l, cl_l = forcing(Gzz_l, Gzy_l, Om1)
+            RKh = np.concatenate([Rk, Rk_l], axis=0)
+            RLh = np.concatenate([Rl, Rl_l], axis=0)
+            CKh = np.concatenate([ck, ck_l], axis=1)
+            CLh = np.concatenate([cl, cl_l], axis=1)
+        Kc[m1, :ng], L[m1, :ng], Phi[m1], Om[m1], RP[m1] = Kh[:ng], Lh[:ng], Ph1, Om1, RPh
+        SK[m1, :ng] = pack(Kh[:ng], RKh[:ng], CKh[:, :ng])
+        SL[m1, :ng] = pack(Lh[:ng], RLh[:ng], CLh[:, :ng])
+        LK[m1] = pack(Kh[ng:], RKh[ng:], CKh[:, ng:])
+        LLn[m1] = pack(Lh[ng:], RLh[ng:], CLh[:, ng:])
+    return Kc, L, Phi, Om
+
+
+def _full_K(S: _Setup, Kc: np.ndarray, jumps: tuple[Jump, ...]) -> np.ndarray:
+    K = Kc.copy()
+    X, Y = np.meshgrid(S.x, S.x, indexing="ij")
+    for jp in jumps:
+        K[:, :, jp.i, jp.j] += jp.value * (Y > jp.slope * X + 1e-12)
+    return K
+
+
+# --------------------------------------------------------------------------- residuals
+def kernel_residuals(params: PlateParameters, n: int, design: StateFeedbackDesign, x: np.ndarray,
+                     Kc: np.ndarray, L: np.ndarray, Phi: np.ndarray, Omega: np.ndarray,
+                     jumps: tuple[Jump, ...], _debug: dict | None = None) -> KernelResiduals:
+    """Residuals of ``eq_kernel`` and of every boundary condition, from the solution only.
+
+    Independent of the marching scheme: centred differences in x and y (and
+    for ``Phi``), trapezoidal sums for the Volterra terms with the Heaviside
+    parts integrated exactly, evaluated at interior nodes whose stencil keeps
+    two cells away from the three lines ``y = (lambda_j/lambda_i) x`` (jumps
+    and kinks). The jump sizes are measured at ``x = 1`` by quadratic
+    extrapolation from each side of the line.
+    """
+    model = RiemannModel(params, n)
+    N = x.size - 1
+    S = _Setup(model, N)
+    h, lam = S.h, S.lam
+    K = _full_K(S, Kc, jumps)
+    KcZ = np.nan_to_num(Kc)
+    Lz = np.nan_to_num(L)
+    JK, JL, JP = S.jump_integrals(jumps)
+    # Volterra terms at every node (trapezoid on the continuous part)
+    wt = np.tril(np.ones((N + 1, N + 1)))        # wt[a_s, k]: s >= k
+    IK = np.zeros((N + 1, N + 1, 3, 3))
+    IL = np.zeros_like(IK)
+    IP = np.zeros((N + 1, 3, 3))
+    for m in range(1, N + 1):
+        sl = slice(0, m + 1)
+        w = wt[sl, sl].copy() * h
+        w[np.arange(m + 1), np.arange(m + 1)] *= 0.5
+        w[m, :] *= 0.5
+        w[m, m] = 0.0
+        Ks, Ls = KcZ[m, sl], Lz[m, sl]
+        IK[m, sl] = np.einsum("sk,sip,skpj->kij", w, Ks, S.F14[sl, sl]) + \
+            np.einsum("sk,sip,skpj->kij", w, Ls, S.F24[sl, sl])
+        IL[m, sl] = np.einsum("sk,sip,skpj->kij", w, Ks, S.F15[sl, sl]) + \
+            np.einsum("sk,sip,skpj->kij", w, Ls, S.F25[sl, sl])
+        wy = np.full(m + 1, h)
+        wy[[0, m]] *= 0.5
+        IP[m] = np.einsum("k,kip,kpj->ij", wy, Ks, S.F13[sl]) + np.einsum("k,kip,kpj->ij", wy, Ls, S.F23[sl])
+    IK += JK
+    IL += JL
+    IP += JP
+    ks = np.arange(N + 1)
+    Kn = np.nan_to_num(K)
+    RK = Kn @ S.Gzz[None, ks] + Lz @ S.Gyz[None, ks] - np.einsum("mip,mkpj->mkij", Omega, Kn) - S.F14 + IK
+    RL = Kn @ S.Gzy[None, ks] + Lz @ S.Gyy[None, ks] - np.einsum("mip,mkpj->mkij", Omega, Lz) - S.F15 + IL
+    # centred differences on interior nodes 1 <= k <= m-1, 1 <= m <= N-1
+    m_i, k_i = np.meshgrid(np.arange(1, N), np.arange(1, N), indexing="ij")
+    ok = k_i <= m_i - 1
+    m_i, k_i = m_i[ok], k_i[ok]
+    xm, yk = m_i * h, k_i * h
+    away = np.ones(m_i.shape, bool)
+    for i in range(3):
+        for j in range(i):
+            r = lam[j] / lam[i]
+            dist = np.abs(yk - r * xm) / math.hypot(1.0, r)
+            away &= dist > 2.5 * h
+    m_i, k_i = m_i[away], k_i[away]
+    lam_i = lam[:, None]
+    lam_j = lam[None, :]
+    Kx = (Kn[m_i + 1, k_i] - Kn[m_i - 1, k_i]) / (2 * h)
+    Ky = (Kn[m_i, k_i + 1] - Kn[m_i, k_i - 1]) / (2 * h)
+    Lx = (Lz[m_i + 1, k_i] - Lz[m_i - 1, k_i]) / (2 * h)
+    Ly = (Lz[m_i, k_i + 1] - Lz[m_i, k_i - 1]) / (2 * h)
+    resK = lam_i * Kx + Ky * lam_j - RK[m_i, k_i]
+    resL = lam_i * Lx - Ly * lam_j - RL[m_i, k_i]
+    if _debug is not None:
+        _debug.update(m=m_i, k=k_i, resK=resK, resL=resL)
+    # Phi
+    RP = Phi @ model.A - S.F13 - Omega @ Phi + Lz[ks, 0] @ S.SigD + IP
+    dPhi = (Phi[2:] - Phi[:-2]) / (2 * h)
+    resP = lam_i * dPhi - RP[1:-1]
+    # boundary conditions
+    Ld = Lz[ks, ks]
+    Kd = Kn[ks, ks]
+    bcL = S.Sig @ Ld + Ld @ S.Sig + S.Gzy
+    bcKd = (S.Sig @ Kd - Kd @ S.Sig + S.Gzz - Omega)[1:]   # the origin belongs to both data
+    bc0 = Kn[ks, 0] @ S.Sig - Lz[ks, 0] @ S.SigC - Phi @ S.Sig
+    E1 = S.Sig @ Phi[0] + model.A
+    bcP0 = E1 + np.diag(design.delta)
+    om_def = Omega - _omega(S, Kd, S.Gzz)
+    # measured jumps at x = 1
+    meas, pred = [], []
+    for jp in jumps:
+        yline = jp.slope
+        k_lo = int(math.floor(yline / h + 1e-9))
+        k_hi = k_lo + 1
+        col = Kn[N, :, jp.i, jp.j]
+        below = [k_lo - 2, k_lo - 1, k_lo]
+        above = [k_hi, k_hi + 1, k_hi + 2]
+        if abs(k_lo * h - yline) < 1e-9:       # a node on the line belongs below
+            above = [k_lo + 1, k_lo + 2, k_lo + 3]
+        vb = np.polyval(np.polyfit(np.array(below) * h, col[below], 2), yline)
+        va = np.polyval(np.polyfit(np.array(above) * h, col[above], 2), yline)
+        meas.append(float(va - vb))
+        pred.append(jp.value)
+    mx = lambda a: float(np.max(np.abs(a))) if np.size(a) else 0.0  # noqa: E731
+    lowr = np.tril(np.ones((3, 3), bool), -1)
+    return KernelResiduals(
+        pde_K=mx(resK), pde_L=mx(resL), ode_Phi=mx(resP),
+        bc_L_diagonal=mx(bcL), bc_K_diagonal=mx(bcKd[:, lowr | np.eye(3, dtype=bool)]),
+        pde_rms=float(np.sqrt(np.mean(np.concatenate([resK.ravel(), resL.ravel()]) ** 2))),
+        bc_y0=mx(bc0), bc_Phi0=mx(bcP0), omega_definition=mx(om_def),
+        jumps_measured=tuple(meas), jumps_predicted=tuple(pred),
+        scale=max(mx(np.nan_to_num(K)), mx(Lz), mx(Phi)),
+    )
+
+
+def solve_kernels(params: PlateParameters, n: int, design: StateFeedbackDesign | None = None,
+                  dx: float = 0.01, *, n_corr: int = 2, residuals: bool = True) -> KernelSolution:
+    """Solve the kernel equations of mode ``n`` on a grid of spacing ``dx`` (rounded to 1/N).
+
+    Parameters
+    ----------
+    params : PlateParameters
+    n : int
+        Mode, ``n >= 0`` (:func:`fmu_plate.check_mode`).
+    design : StateFeedbackDesign, optional
+        Decay rates; ``delta = (5, 5, 5)`` by default.
+    dx : float
+        Grid spacing in x and y, in (0, 0.25]; ``N = ceil(1/dx)`` cells.
+    n_corr : int
+        Corrector sweeps per x-step (2 gives second order).
+    residuals : bool
+        Evaluate :class:`KernelResiduals` (costs about as much as the solve).
+    """
+    design = StateFeedbackDesign() if design is None else design
+    n, N = _validate(params, n, design, dx)
+    t0 = time.perf_counter()
+    model = RiemannModel(params, n)
+    S = _Setup(model, N)
+    Phi0 = S.Sinv @ (-np.diag(design.delta) - model.A)
+    jumps = S.jumps(Phi0)
+    Kc, L, Phi, Om = _march(S, Phi0, jumps, n_corr=n_corr)
+    K = _full_K(S, Kc, jumps)
+    solve_s = time.perf_counter() - t0
+    if residuals:
+        res = kernel_residuals(params, n, design, S.x, Kc, L, Phi, Om, jumps)
+    else:
+        nan = float("nan")
+        res = KernelResiduals(nan, nan, nan, nan, nan, nan, nan, nan, nan, (), (), nan)
+    return KernelSolution(params=params, n=n, design=design, x=S.x, Kc=Kc, L=L, Phi=Phi, Omega=Om,
+                          jumps=jumps, residuals=res, solve_s=solve_s, K=K)
+
+
+# --------------------------------------------------------------------------- gain cache
+def default_cache_dir() -> Path:
+    """``$FMU_CONTROLLER_CACHE`` or ``~/.cache/fmu_controller/kernels``."""
+    env = os.environ.get("FMU_CONTROLLER_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "fmu_controller" / "kernels"
+
+
+def _cache_key(params: PlateParameters, n: int, design: StateFeedbackDesign, N: int) -> str:
+    payload = json.dumps({"params": params.as_dict(), "n": n, "delta": list(design.delta), "N": N,
+                          "solver": SOLVER_VERSION}, sort_keys=True)
+    return hashlib.sha256(payload.encode()).hexdigest()[:32]
+
+
+def feedback_gains(params: PlateParameters, n: int, design: StateFeedbackDesign | None = None,
+                   dx: float = 0.01, cache_dir: str | Path | None = None, use_cache: bool = True) -> FeedbackGains:
+    """Gains ``K(1,.)``, ``L(1,.)``, ``Phi(1)`` of mode ``n``, from the disk cache when possible.
+
+    The cache file is ``<cache_dir>/gains-<key>.npz`` where the key hashes every
+    input the gains depend on (all plate parameters, ``n``, ``delta``, the grid
+    and :data:`SOLVER_VERSION`). A missing or unreadable file is recomputed.
+    """
+    design = StateFeedbackDesign() if design is None else design
+    n, N = _validate(params, n, design, dx)
+    path = None
+    if use_cache:
+        cdir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+        path = cdir / f"gains-{_cache_key(params, n, design, N)}.npz"
+        if path.exists():
+            try:
+                with np.load(path, allow_pickle=False) as z:
+                    jumps = tuple(Jump(int(a), int(b), float(s), float(v)) for a, b, s, v in z["jumps"])
+                    return FeedbackGains(params=params, n=n, design=design, y=z["y"], Kc=z["Kc"], L=z["L"],
+                                         Phi=z["Phi"], jumps=jumps, solve_s=float(z["solve_s"]),
+                                         kernel_residual=float(z["kernel_residual"]), from_cache=True)
+            except (OSError, KeyError, ValueError):
+                pass   # corrupt or foreign file: recompute and overwrite
+    sol = solve_kernels(params, n, design, 1.0 / N)
+    g = sol.gains()
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.stem + f".{os.getpid()}.tmp.npz")
+        jarr = np.array([[jp.i, jp.j, jp.slope, jp.value] for jp in g.jumps], dtype=float).reshape(-1, 4)
+        np.savez(tmp, y=g.y, Kc=g.Kc, L=g.L, Phi=g.Phi, jumps=jarr, solve_s=g.solve_s,
+                 kernel_residual=g.kernel_residual)
+        os.replace(tmp, path)    # atomic: concurrent readers never see a partial file
+    return g
