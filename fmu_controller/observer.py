@@ -1,0 +1,570 @@
+"""Boundary observer of one Fourier mode, as an exactly discretized LTI system.
+
+The observer (``docs/observer.md``; the paper's ``eq_hat`` corrected) sees the
+free-edge data ``Z(t, 0)``, ``X(t)`` and the physical inputs ``U = (U1, U2, U3)``
+applied at x = 1::
+
+    Zh_t =  Sigma Zh_x + Gzz Zh + Gzy Yh + F13 X + int_0^x F14 Zh + F15 Yh dy + P-(x) (Z(0) - Zh(0))
+    Yh_t = -Sigma Yh_x + Gyz Zh + Gyy Yh + F23 X + int_0^x F24 Zh + F25 Yh dy + P+(x) (Z(0) - Zh(0))
+    Xh'  = A X + Sigma Z(0) + L_x (X - Xh)
+    Yh(0) = C Z(0) + D X,   Zh(1) = riemann_input(U, Yh(1), alpha_h(1)),
+    alpha_h(1) = x2 + int_0^1 (rh + sh)/2 dx     (x2 measured)
+
+(``X`` in ``F13 X``, ``F23 X`` and ``Yh(0)`` is the measured one.) On the grid
+``x_j = j/nx`` the transport terms use the upwind-biased differences of
+:func:`fmu_controller.modal_sim.upwind_derivative` and the integrals the cell
+rule of :func:`~fmu_controller.modal_sim.cumulative_weights`, the same
+building blocks as the modal plant simulator, so that an observer on the
+plant's grid sees the plant's own discretization. The state layout is the
+plant's: ``Zh`` at nodes ``0..nx-1``, ``Yh`` at ``1..nx`` (the boundary nodes
+follow from the boundary conditions), then ``Xh``.
+
+Time stepping is exact for the held signals: the inputs U are held (zero-order
+hold, as the plant sees them); the measurements are interpolated linearly
+between samples (``hold="foh"``, default) or held (``hold="zoh"``). The
+propagator comes from one ``scipy.linalg.expm`` at construction, so a step is
+one matrix-vector product.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import scipy.linalg as sla
+
+from fmu_plate.parameters import ParameterError, PlateParameters, check_mode
+
+from .modal_sim import cumulative_weights, upwind_derivative
+from .observer_kernels import ObserverDesign, ObserverKernels, observer_kernels, x1_condition
+from .riemann import ModalFields, RiemannModel
+
+__all__ = ["ModalObserver", "MeasurementError", "EstimationRun", "run_on_plant"]
+
+Hold = Literal["foh", "zoh"]
+
+
+class MeasurementError(ValueError):
+    """A measurement or input the observer refuses (NaN, Inf, wrong shape)."""
+
+
+def _finite3(name: str, v) -> np.ndarray:
+    a = np.asarray(v, dtype=float).reshape(-1)
+    if a.shape != (3,):
+        raise MeasurementError(f"{name} = {v!r} must have 3 entries")
+    if not np.all(np.isfinite(a)):
+        raise MeasurementError(f"{name} = {a!r} contains NaN or Inf; the observer refuses it "
+                               "(a non-finite measurement would make every estimate and control NaN)")
+    return a
+
+
+class ModalObserver:
+    """Observer of mode ``n`` on a uniform grid, with an exact discrete-time step.
+
+    Parameters
+    ----------
+    params : PlateParameters
+        Design parameters (the observer's model of the plate).
+    n : int
+        Mode index (>= 0).
+    design : ObserverDesign, optional
+        Gains ``L1..L3`` and the variant (default: corrected, ``l = (5, 5, 5)``).
+    nx : int
+        Cells of the observer grid (``dx = 1/nx``; 50 gives the benchmark's 0.02).
+    order : {5, 3, 1}
+        Order of the upwind-biased differences (as in the modal simulator).
+    dt : float, optional
+        Sample time; if given, the exact propagator is built now (else call
+        :meth:`discretize`).
+    hold : {"foh", "zoh"}
+        How the measurements are interpolated between samples.
+    kernels : ObserverKernels, optional
+        Precomputed ``M(., 0)``, ``N(., 0)``; by default :func:`observer_kernels`
+        (disk cache) on a grid of ``kernel_nx`` cells.
+    kernel_nx : int, optional
+        Kernel grid (default ``max(2 nx, 100)``).
+    cache_dir : path, optional
+        Kernel cache directory (see :func:`observer_kernels`).
+
+    Notes
+    -----
+    Inputs of the continuous-time system, in this order: ``u = [Z(0) (3), X (3), U (3)]``.
+    ``A``, ``B`` (``s' = A s + B u``) and the maps to the full grids
+    (``v = P_s s + P_u u``, ``v = [Zh.ravel(), Yh.ravel(), Xh]``) are attributes.
+    """
+
+    def __init__(
+        self,
+        params: PlateParameters,
+        n: int,
+        design: ObserverDesign | None = None,
+        nx: int = 50,
+        order: int = 5,
+        dt: float | None = None,
+        hold: Hold = "foh",
+        kernels: ObserverKernels | None = None,
+        kernel_nx: int | None = None,
+        cache_dir=None,
+    ) -> None:
+        if not isinstance(params, PlateParameters):
+            raise ParameterError(f"params = {params!r} must be a PlateParameters instance")
+        self.design = ObserverDesign() if design is None else design
+        if not isinstance(self.design, ObserverDesign):
+            raise ParameterError(f"design = {design!r} must be an ObserverDesign")
+        if isinstance(nx, bool) or not isinstance(nx, (int, np.integer)) or nx < 8:
+            raise ParameterError(f"observer grid nx = {nx!r} must be an integer >= 8")
+        if order not in (1, 3, 5):
+            raise ParameterError(f"order = {order!r} must be 1, 3 or 5")
+        self.params = params
+        self.n = check_mode(n)
+        self.model = RiemannModel(params, self.n)
+        self.nx = int(nx)
+        self.order = int(order)
+        self.x = np.linspace(0.0, 1.0, self.nx + 1)
+        if kernels is None:
+            knx = max(2 * self.nx, 100) if kernel_nx is None else kernel_nx
+            kernels = observer_kernels(params, self.n, self.design.x1_condition, nx=knx, cache_dir=cache_dir)
+        elif (kernels.n != self.n or kernels.x1_condition != self.design.x1_condition
+              or kernels.params != params):
+            raise ParameterError(
+                f"kernels were computed for n={kernels.n}, x1_condition={kernels.x1_condition!r}, "
+                f"{kernels.params!r}; the observer needs n={self.n}, "
+                f"x1_condition={self.design.x1_condition!r}, {params!r}"
+            )
+        self.kernels = kernels
+        self.Pp = kernels.P_plus(self.x)      # (N, 3, 3)
+        self.Pm = kernels.P_minus(self.x)
+        self.Lx = self.design.Lx(params)
+        self._build()
+        # one buffer [s; y_prev; y_next; U] feeds the step matrix: no allocation per step
+        self._buf = np.zeros(self.n_state + 15)
+        self._have_prev = False
+        self.dt: float | None = None
+        self.hold: Hold = hold
+        if dt is not None:
+            self.discretize(dt, hold)
+
+    # ------------------------------------------------------------------ continuous-time model
+    def _build(self) -> None:
+        m, N, nx = self.model, self.nx + 1, self.nx
+        x = self.x
+        self.N = N
+        self.n_state = 6 * nx + 3
+        self.n_input = 9
+        self.n_full = 6 * N + 3
+        self.sl_Z = slice(0, 3 * nx)
+        self.sl_Y = slice(3 * nx, 6 * nx)
+        self.sl_X = slice(6 * nx, 6 * nx + 3)
+        Dz = upwind_derivative(nx, self.order, "right")
+        Dy = upwind_derivative(nx, self.order, "left")
+        W = cumulative_weights(nx, 6 if self.order == 5 else 4)
+        self.weights = W[-1].copy()
+        self._W = W
+        Xg, Yg = x[:, None], x[None, :]
+
+        def local(G):
+            Mb = np.zeros((3 * N, 3 * N))
+            idx = np.arange(N)
+            for c in range(3):
+                for d in range(3):
+                    Mb[c * N + idx, d * N + idx] = G[:, c, d]
+            return Mb
+
+        def volt(F):
+            Fv = F(Xg, Yg)
+            Mb = np.empty((3 * N, 3 * N))
+            for c in range(3):
+                for d in range(3):
+                    Mb[c * N:(c + 1) * N, d * N:(d + 1) * N] = W * Fv[:, :, c, d]
+            return Mb
+
+        zs, ys, xs = slice(0, 3 * N), slice(3 * N, 6 * N), slice(6 * N, 6 * N + 3)
+        # right-hand side on the full vector v = [Zh, Yh, Xh] (Lv) and on the inputs (Lu)
+        Lv = np.zeros((self.n_full, self.n_full))
+        Lu = np.zeros((self.n_full, 9))
+        for c in range(3):
+            Lv[c * N:(c + 1) * N, c * N:(c + 1) * N] += m.lam[c] * Dz
+            Lv[3 * N + c * N:3 * N + (c + 1) * N, 3 * N + c * N:3 * N + (c + 1) * N] -= m.lam[c] * Dy
+        Lv[zs, zs] += local(m.Gzz(x)) + volt(m.F14)
+        Lv[zs, ys] += local(m.Gzy(x)) + volt(m.F15)
+        Lv[ys, zs] += local(m.Gyz(x)) + volt(m.F24)
+        Lv[ys, ys] += local(m.Gyy(x)) + volt(m.F25)
+        if self.design.include_F13_F23:
+            F13, F23 = m.F13(x), m.F23(x)
+            for c in range(3):
+                Lu[c * N:(c + 1) * N, 3:6] += F13[:, c, :]          # with the measured X
+                Lu[3 * N + c * N:3 * N + (c + 1) * N, 3:6] += F23[:, c, :]
+        # output injection P-(x) (Z(0) - Zh(0)), P+(x) (Z(0) - Zh(0))
+        for c in range(3):
+            for d in range(3):
+                Lu[c * N:(c + 1) * N, d] += self.Pm[:, c, d]
+                Lv[c * N:(c + 1) * N, d * N] -= self.Pm[:, c, d]
+                Lu[3 * N + c * N:3 * N + (c + 1) * N, d] += self.Pp[:, c, d]
+                Lv[3 * N + c * N:3 * N + (c + 1) * N, d * N] -= self.Pp[:, c, d]
+        # Xh' = A X + Sigma Z(0) + Lx (X - Xh)
+        Lu[xs, 0:3] = m.Sigma
+        Lu[xs, 3:6] = m.A + self.Lx
+        Lv[xs, xs] = -self.Lx
+        self.full_operator, self.full_input = Lv, Lu
+        # maps to the full grids: v = P_s s + P_u u
+        rows = np.array([c * N + j for c in range(3) for j in range(nx)]
+                        + [3 * N + c * N + j for c in range(3) for j in range(1, N)]
+                        + [6 * N, 6 * N + 1, 6 * N + 2])
+        self._rows = rows
+        Ps = np.zeros((self.n_full, self.n_state))
+        Pu = np.zeros((self.n_full, 9))
+        Ps[rows, np.arange(self.n_state)] = 1.0
+        for c in range(3):               # Yh(0) = C Z(0) + D X (measured)
+            Pu[3 * N + c * N, 0:3] = m.C[c]
+            Pu[3 * N + c * N, 3:6] = m.D[c]
+        # Zh(1) = RU U + RY Yh(1) + Ra alpha_h(1)
+        RU, RY, Ra = self._x1_map()
+        a_v = np.zeros(self.n_full)          # alpha_h(1) - x2 on v
+        a_v[N:2 * N] += 0.5 * self.weights
+        a_v[4 * N:5 * N] += 0.5 * self.weights
+        z1 = [c * N + nx for c in range(3)]
+        y1 = [3 * N + c * N + nx for c in range(3)]
+        # alpha_h(1) contains rh(1) = Zh(1)[1] through the quadrature: solve the 3x3 loop
+        a_s, a_u = a_v @ Ps, a_v @ Pu
+        a_u = a_u + np.eye(9)[4]             # + x2 (measured)
+        a_z1 = a_v[z1]
+        Mloop = np.eye(3) - np.outer(Ra, a_z1)
+        Es = np.linalg.solve(Mloop, RY @ Ps[y1] + np.outer(Ra, a_s))
+        Eu = np.linalg.solve(Mloop, RY @ Pu[y1] + np.outer(Ra, a_u) + RU @ np.eye(9)[6:9])
+        Ps[z1], Pu[z1] = Es, Eu
+        self.P_s, self.P_u = Ps, Pu
+        self._alpha1_s = a_s + a_z1 @ Es
+        self._alpha1_u = a_u + a_z1 @ Eu
+        Lr = Lv[rows]
+        self.A = Lr @ Ps
+        self.B = Lr @ Pu + Lu[rows]
+
+    def _x1_map(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``Zh(1) = RU U + RY Yh(1) + Ra alpha_h(1)`` for the chosen variant."""
+        m = self.model
+        if self.design.x1_condition == "paper":
+            # the paper's eq_hatbc: Zh(1) = (h1 U4, 2 U2, 2 U5) + R1 Yh(1),
+            # U4 = U1/k'Gh + alpha(1), U5 = U3 - (n pi/L) alpha(1), alpha(1) -> alpha_h(1)
+            e = math.exp(-m.g1)
+            h1 = 2.0 * e / (2.0 - e)
+            R1, _, _ = x1_condition(m, "paper")
+            RU = np.diag([h1 / m.b, 2.0, 2.0])
+            Ra = np.array([h1, 0.0, -2.0 * m.k])
+            return RU, R1, Ra
+        # the verified Riemann form of the physical condition (riemann_input is linear)
+        RU = np.column_stack([m.riemann_input(*np.eye(3)[i], np.zeros(3), 0.0) for i in range(3)])
+        RY = np.column_stack([m.riemann_input(0.0, 0.0, 0.0, np.eye(3)[i], 0.0) for i in range(3)])
+        Ra = m.riemann_input(0.0, 0.0, 0.0, np.zeros(3), 1.0)
+        return RU, RY, Ra
+
+    # ------------------------------------------------------------------ discretization
+    def discretize(self, dt: float, hold: Hold = "foh") -> None:
+        """Build the exact propagator for the sample time ``dt``.
+
+        ``s_next = Phi s + G0 y_prev + G1 y_next + GU U`` with ``y = (Z(0), X)``
+        sampled at the two ends of the step and ``U`` held on it.
+        """
+        try:
+            dt = float(dt)
+        except (TypeError, ValueError) as exc:
+            raise ParameterError(f"dt = {dt!r} is not a number") from exc
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise ParameterError(f"dt = {dt!r} must be a positive finite number")
+        if hold not in ("foh", "zoh"):
+            raise ParameterError(f"hold = {hold!r} must be 'foh' or 'zoh'")
+        n, A, B = self.n_state, self.A, self.B
+        By, BU = B[:, :6], B[:, 6:]
+        # augmented matrix: [s; y0; U; dy/dt] with dy/dt = (y1 - y0)/dt held
+        nb = n + 6 + 3 + 6
+        Maug = np.zeros((nb, nb))
+        Maug[:n, :n] = A * dt
+        Maug[:n, n:n + 6] = By * dt
+        Maug[:n, n + 6:n + 9] = BU * dt
+        Maug[n:n + 6, n + 9:] = np.eye(6) * dt       # y(t) = y0 + t dy
+        Ex = sla.expm(Maug)
+        Phi = Ex[:n, :n]
+        Gy = Ex[:n, n:n + 6]
+        GU = Ex[:n, n + 6:n + 9]
+        Gd = Ex[:n, n + 9:] / dt                      # coefficient of (y1 - y0)
+        if hold == "foh":
+            G0, G1 = Gy - Gd, Gd
+        else:
+            G0, G1 = Gy, np.zeros_like(Gd)
+        self.dt, self.hold = dt, hold
+        self.Phi, self.G0, self.G1, self.GU = Phi, G0, G1, GU
+        # one matrix for the whole step: [s; y_prev; y_next; U]
+        self.step_matrix = np.ascontiguousarray(np.hstack([Phi, G0, G1, GU]))
+
+    # ------------------------------------------------------------------ running
+    @property
+    def state(self) -> np.ndarray:
+        """The observer state (a view into the step buffer; assign to replace it)."""
+        return self._buf[:self.n_state]
+
+    @state.setter
+    def state(self, value) -> None:
+        s = np.asarray(value, dtype=float)
+        if s.shape != (self.n_state,) or not np.all(np.isfinite(s)):
+            raise MeasurementError(f"observer state must be {self.n_state} finite numbers")
+        self._buf[:self.n_state] = s
+
+    @property
+    def _y_prev(self) -> np.ndarray | None:
+        n = self.n_state
+        return self._buf[n:n + 6].copy() if self._have_prev else None
+
+    @property
+    def _U_prev(self) -> np.ndarray:
+        return self._buf[self.n_state + 12:].copy()
+
+    def reset(self, state: np.ndarray | None = None) -> None:
+        """Set the observer state (zero by default) and forget the last measurement and input."""
+        self._buf[:] = 0.0
+        if state is not None:
+            self.state = state
+        self._have_prev = False
+
+    def initialize(self, Z0, X) -> None:
+        """Record the first measurement (time t0); the estimate stays as it is."""
+        n = self.n_state
+        self._buf[n:n + 3] = _finite3("Z(0)", Z0)
+        self._buf[n + 3:n + 6] = _finite3("X", X)
+        self._have_prev = True
+
+    def _load(self, Z0, X, U=None) -> None:
+        """Write the new sample (and U) into the buffer, refusing non-finite or misshaped values.
+
+        On refusal the buffer (state, last sample, held input) is left as it was.
+        """
+        n = self.n_state
+        buf = self._buf
+        saved = buf[n + 6:].copy()
+        try:
+            buf[n + 6:n + 9] = Z0
+            buf[n + 9:n + 12] = X
+            if U is not None:
+                buf[n + 12:] = U
+            ok = math.isfinite(float(buf[n + 6:].sum()))
+        except (ValueError, TypeError):
+            ok = False
+        if not ok:
+            buf[n + 6:] = saved
+            _finite3("Z(0)", Z0), _finite3("X", X)       # raise the specific MeasurementError
+            if U is not None:
+                _finite3("U", U)
+            raise MeasurementError(f"measurement Z(0) = {Z0!r}, X = {X!r} (U = {U!r}) refused")
+        if not self._have_prev:
+            buf[n:n + 6] = buf[n + 6:n + 12]
+            self._have_prev = True
+
+    def _advance(self, M: np.ndarray) -> np.ndarray:
+        """``M @ buf``; then the state and the previous sample move on."""
+        n = self.n_state
+        buf = self._buf
+        out = M @ buf          # (matmul beats np.dot(..., out=) for this size)
+        buf[:n] = out[:n]
+        buf[n:n + 6] = buf[n + 6:n + 12]
+        return out
+
+    def step(self, Z0, X, U) -> np.ndarray:
+        """Advance the estimate over one sample time.
+
+        Parameters
+        ----------
+        Z0, X : array_like (3,)
+            Measurement at the *end* of the step.
+        U : array_like (3,)
+            Physical input ``(U1, U2, U3)`` applied (held) during the step.
+
+        Returns
+        -------
+        ndarray
+            The new observer state (a view; also ``self.state``).
+
+        Raises
+        ------
+        MeasurementError
+            For a NaN/Inf or wrongly shaped measurement or input; the state is then unchanged.
+        """
+        if self.dt is None:
+            raise RuntimeError("call discretize(dt) (or pass dt=...) before step()")
+        self._load(Z0, X, U)
+        self._advance(self.step_matrix)
+        return self.state
+
+    # ------------------------------------------------------------------ estimates
+    def _u(self, Z0=None, X=None, U=None) -> np.ndarray:
+        n = self.n_state
+        u = np.concatenate([self._buf[n:n + 6], self._buf[n + 12:]])   # last sample, last input
+        if Z0 is not None:
+            u[0:3] = _finite3("Z(0)", Z0)
+        if X is not None:
+            u[3:6] = _finite3("X", X)
+        if U is not None:
+            u[6:9] = _finite3("U", U)
+        return u
+
+    def full(self, state: np.ndarray | None = None, u: np.ndarray | None = None) -> np.ndarray:
+        """Full-grid vector ``[Zh.ravel(), Yh.ravel(), Xh]`` (boundary nodes filled in)."""
+        s = self.state if state is None else np.asarray(state, dtype=float)
+        u = self._u() if u is None else np.asarray(u, dtype=float)
+        return s @ self.P_s.T + u @ self.P_u.T
+
+    def estimate(self, state=None, u=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(Zh (3, nx+1), Yh (3, nx+1), Xh (3,))`` on the full grid.
+
+        By default from the current state, the last measurement and the last
+        applied input; ``u = [Z(0), X, U]`` overrides them.
+        """
+        v = self.full(state, u)
+        N = self.N
+        lead = v.shape[:-1]
+        return (v[..., :3 * N].reshape(lead + (3, N)), v[..., 3 * N:6 * N].reshape(lead + (3, N)),
+                v[..., 6 * N:])
+
+    def alpha1(self, state=None, u=None) -> np.ndarray:
+        """``alpha_h(1) = x2 + int_0^1 (rh + sh)/2 dx`` (measured x2)."""
+        s = self.state if state is None else np.asarray(state, dtype=float)
+        u = self._u() if u is None else np.asarray(u, dtype=float)
+        return s @ self._alpha1_s + u @ self._alpha1_u
+
+    def fields(self, state=None, u=None, use_measured_X: bool = False,
+               primitive: Literal["grid", "trapezoid"] = "grid") -> ModalFields:
+        """Estimated ``w, alpha, beta`` and their x- and t-derivatives on the grid (``eq:w1``).
+
+        :meth:`RiemannModel.to_physical` does the conversion. Its primitives
+        (``w = xh1 + int_0^x w_x``, ...) use the trapezoidal rule;
+        ``primitive="grid"`` (default) replaces them by the observer's cell
+        rule, the one inside ``alpha_h(1)`` (so ``fields().alpha[-1] ==
+        alpha1()`` when ``use_measured_X``) and in the modal simulator. The
+        integration constants are ``Xh`` as in ``eq:w1``, or the measured X if
+        ``use_measured_X``.
+        """
+        if primitive not in ("grid", "trapezoid"):
+            raise ParameterError(f"primitive = {primitive!r} must be 'grid' or 'trapezoid'")
+        Zh, Yh, Xh = self.estimate(state, u)
+        if use_measured_X:
+            Xh = (self._u() if u is None else np.asarray(u, dtype=float))[3:6]
+        f = self.model.to_physical(self.x, Zh, Yh, Xh)
+        if primitive == "trapezoid":
+            return f
+        W = self._W
+        return ModalFields(
+            x=f.x, w=Xh[..., 0, None] + f.w_x @ W.T, w_t=f.w_t, w_x=f.w_x,
+            alpha=Xh[..., 1, None] + f.alpha_x @ W.T, alpha_t=f.alpha_t, alpha_x=f.alpha_x,
+            beta=Xh[..., 2, None] + f.beta_x @ W.T, beta_t=f.beta_t, beta_x=f.beta_x,
+        )
+
+    def spectrum(self) -> np.ndarray:
+        """Eigenvalues of the observer's own dynamics ``A`` (largest real part first).
+
+        They are the eigenvalues of the discretized error system: the error of
+        an observer on the same grid as a plant discretized the same way obeys
+        ``e' = A e``.
+        """
+        ev = np.linalg.eigvals(self.A)
+        return ev[np.argsort(-ev.real)]
+
+
+# --------------------------------------------------------------------------------------
+# running an observer on a modal plant (tests, benchmarks)
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class EstimationRun:
+    """Observer error along a simulation (see :func:`run_on_plant`).
+
+    ``t`` (nt,), ``error`` (nt,): L2 norm over [0, 1] of ``(Z~, Y~)`` (all six
+    Riemann variables, on the observer nodes) divided by its value at t = 0;
+    ``X_tilde`` (nt, 3) = X - Xh; ``U`` (nt, 3) the applied inputs.
+    """
+
+    t: np.ndarray
+    error: np.ndarray
+    X_tilde: np.ndarray
+    U: np.ndarray
+
+    def t_settle(self, level: float = 1e-3) -> float:
+        """First time after which the relative error stays <= ``level`` (NaN if it never does)."""
+        above = np.nonzero(self.error > level)[0]
+        if above.size == 0:
+            return float(self.t[0])
+        k = above[-1] + 1
+        return float(self.t[k]) if k < self.t.size else float("nan")
+
+    def error_at(self, t: float) -> float:
+        """Relative error at the sample nearest to ``t``."""
+        return float(self.error[np.argmin(np.abs(self.t - t))])
+
+    def max_error_after(self, t: float) -> float:
+        return float(self.error[self.t >= t - 1e-12].max())
+
+    def fitted_X_rates(self, floor: float = 1e-4) -> np.ndarray:
+        """Decay rates of ``|X~_i|``: least squares of ``log|X~_i|`` on the samples from t = 0 until
+        ``|X~_i|`` first falls below ``floor * |X~_i(0)|`` (the part above the sampling floor)."""
+        rates = np.full(3, np.nan)
+        for i in range(3):
+            a = np.abs(self.X_tilde[:, i])
+            if a[0] == 0.0:
+                continue
+            below = np.nonzero(a < floor * a[0])[0]
+            k = below[0] if below.size else a.size
+            if k >= 3:
+                rates[i] = -np.polyfit(self.t[:k], np.log(a[:k]), 1)[0]
+        return rates
+
+
+def run_on_plant(observer: ModalObserver, plant, s0: np.ndarray, t_end: float, dt: float,
+                 u=None, store_every: int = 1) -> EstimationRun:
+    """Run ``observer`` (from its current state) beside ``plant`` from plant state ``s0``.
+
+    ``plant`` is a :class:`fmu_controller.modal_sim.RiemannPlant` with
+    ``input="physical"``; the observer gets only ``plant.measurement`` and the
+    applied input. The plant steps exactly with the input held; the observer
+    uses its own discretization for ``dt``. ``u`` is None (open loop, U = 0),
+    a constant (3,) or a callable ``u(t) -> (3,)``. The error is taken at the
+    observer nodes (the plant grid must contain them or is interpolated linearly).
+    """
+    if getattr(plant, "input", None) != "physical":
+        raise ParameterError("the plant must take physical inputs (RiemannPlant(..., input='physical'))")
+    if observer.dt is None or abs(observer.dt - dt) > 1e-15:
+        observer.discretize(dt, observer.hold)
+    nsteps = int(round(t_end / dt))
+    xo, xp = observer.x, plant.x
+    ratio = plant.nx // observer.nx if plant.nx % observer.nx == 0 else 0
+    w = observer.weights
+
+    def plant_on_obs(Z):
+        if ratio:
+            return Z[..., ::ratio]
+        return np.stack([np.interp(xo, xp, Z[c]) for c in range(3)])
+
+    def u_at(t):
+        if u is None:
+            return np.zeros(3)
+        return np.asarray(u(t) if callable(u) else u, dtype=float)
+
+    s = np.asarray(s0, dtype=float).copy()
+    Z0, X = plant.measurement(s)
+    observer.initialize(Z0, X)
+    ts, errs, Xt, Us = [], [], [], []
+    U = u_at(0.0)
+    e0 = None
+    for k in range(nsteps + 1):
+        if k % store_every == 0 or k == nsteps:
+            Zp, Yp, Xp = plant.unpack(s, U)
+            Zh, Yh, Xh = observer.estimate(u=np.concatenate([Z0, X, U]))
+            dZ, dY = plant_on_obs(Zp) - Zh, plant_on_obs(Yp) - Yh
+            e = math.sqrt(float(((dZ**2).sum(0) + (dY**2).sum(0)) @ w))
+            e0 = e if e0 is None else e0
+            ts.append(k * dt)
+            errs.append(e / e0 if e0 > 0 else 0.0)
+            Xt.append(Xp - Xh)
+            Us.append(U.copy())
+        if k == nsteps:
+            break
+        s = plant.step(s, U, dt)
+        Z0, X = plant.measurement(s)
+        observer.step(Z0, X, U)
+        U = u_at((k + 1) * dt)
+    return EstimationRun(t=np.array(ts), error=np.array(errs), X_tilde=np.array(Xt), U=np.array(Us))

@@ -1,0 +1,307 @@
+"""ElasticPlate: the 2-D plate plant as an FMI 2.0 co-simulation slave (pythonfmu 0.7).
+
+A thin adapter: it registers the variables, validates parameters at the end of
+initialization and maps inputs and outputs onto :class:`fmu_plate.plate2d.PlateModel`,
+where all numerics live.
+
+Variables (FMI structured names, 1-based; ``Ns`` stations and ``Nxf`` field rows
+are fixed at build time by ``build_config.json``, see :mod:`fmu_plate.fmu_config`):
+
+- inputs ``U1[j]``, ``U2[j]``, ``U3[j]``: boundary loads at (1, y_j), piecewise
+  linear in y between stations ``y_j = (j-1) L/(Ns-1)``;
+- outputs at the free edge (0, y_j): ``w[j]``, ``w_t[j]``, ``w_x[j]``,
+  ``alpha[j]``, ``alpha_t[j]``, ``alpha_x[j]``, ``beta[j]``, ``beta_t[j]``,
+  ``beta_x[j]``; ``energy`` (Omega_a of Corollary 1), ``energy_physical`` (the
+  conserved mechanical energy); fields ``w_field[i,j]``, ``alpha_field[i,j]``,
+  ``beta_field[i,j]`` at ``x_i = (i-1)/(Nxf-1)``;
+- parameters ``eps``, ``mu1``, ``mu2``, ``a``, ``theta``, ``xi``, ``L``, ``damping``,
+  ``ic_scale``, ``dt_max`` and the grid ``nx``, ``x_order``, ``ny_per_station``.
+
+Initialization builds the discretization (3 to 4 s at the default grid, an
+eigen-decomposition per y-transform block). Outputs are computed on request and
+cached until the state changes: a step costs tens of microseconds, the edge outputs about as much, the field outputs
+about a hundred microseconds and the two energies a few milliseconds (they need
+the whole field), so read ``energy`` at output intervals rather than every step.
+
+The slave module name differs from the controller's (pythonfmu issue 228: FMUs in
+one process share ``sys.modules``). A host that is not Python needs libpython
+preloaded on Linux (``LD_PRELOAD``).
+"""
+from __future__ import annotations
+
+import io
+import math
+from typing import Any
+
+import numpy as np
+from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Status
+
+from fmu_plate.fmu_config import field_x_grid, load_build_config
+from fmu_plate.parameters import ParameterError, PlateParameters
+from fmu_plate.plate2d import (
+    PlateError,
+    PlateGrid,
+    PlateModel,
+    PlateState,
+)
+
+CONFIG = load_build_config(__file__)
+NS = CONFIG.stations
+NXF = CONFIG.field_rows
+
+_DEFAULT_PARAMS = PlateParameters()
+_DEFAULT_GRID = PlateGrid(stations=NS)
+
+#: Real parameters: name -> (default, description).
+REAL_PARAMETERS: dict[str, tuple[float, str]] = {
+    "eps": (_DEFAULT_PARAMS.eps, "translational inertia over shear stiffness rho h/(k'Gh); "
+            "transverse wave speed 1/sqrt(eps) (dimensionless)"),
+    "mu1": (_DEFAULT_PARAMS.mu1, "rotary inertia rho I1 of alpha; wave speed 1/sqrt(mu1) (dimensionless)"),
+    "mu2": (_DEFAULT_PARAMS.mu2, "rotary inertia rho I2 of beta; wave speed 1/sqrt(mu2) (dimensionless)"),
+    "a": (_DEFAULT_PARAMS.a, "mass per area rho h; a/eps = k'Gh is the shear stiffness (dimensionless)"),
+    "theta": (_DEFAULT_PARAMS.theta, "piston-theory anti-damping coefficient rho_f U/(M k'Gh), >= 0 "
+              "(dimensionless)"),
+    "xi": (_DEFAULT_PARAMS.xi, "piston-theory stiffness coefficient rho_f U^2/(M k'Gh), >= 0 "
+           "(dimensionless)"),
+    "L": (_DEFAULT_PARAMS.L, "span over chord; the plate is (0,1) x (0,L) (dimensionless)"),
+    "damping": (0.0, "Kelvin-Voigt structural damping: adds damping*K to the velocity matrix; a mode "
+                "of frequency omega decays at about damping*omega^2/2 (s, >= 0; 0 = the paper's plate)"),
+    "ic_scale": (1.0, "scale of the paper's modal initial state (w, alpha: n=1..3, beta: n=0..3); "
+                 "0 starts from rest (dimensionless)"),
+    "dt_max": (1e-3, "longest internal trapezoidal step; longer communication steps are split into "
+               "equal sub-steps (s, > 0)"),
+}
+
+#: Integer grid parameters: name -> (default, description).
+INTEGER_PARAMETERS: dict[str, tuple[int, str]] = {
+    "nx": (_DEFAULT_GRID.nx, "number of finite elements in x (chordwise) (count)"),
+    "x_order": (_DEFAULT_GRID.x_order, "polynomial order of the x elements, 1..6 (count)"),
+    "ny_per_station": (_DEFAULT_GRID.ny_per_station, "linear finite elements in y per station interval; "
+                       "ny = ny_per_station*(Ns-1) (count)"),
+}
+
+#: Free-edge outputs: name -> description (without station suffix).
+EDGE_OUTPUTS: dict[str, str] = {
+    "w": "deflection w at the free edge (0, y_j) (dimensionless)",
+    "w_t": "deflection rate w_t at (0, y_j) (1/s)",
+    "w_x": "slope w_x at (0, y_j), = alpha by the free-edge condition (dimensionless)",
+    "alpha": "rotation alpha at (0, y_j) (rad)",
+    "alpha_t": "rotation rate alpha_t at (0, y_j) (rad/s)",
+    "alpha_x": "alpha_x at (0, y_j), = 0 by the free-edge condition (rad)",
+    "beta": "rotation beta at (0, y_j) (rad)",
+    "beta_t": "rotation rate beta_t at (0, y_j) (rad/s)",
+    "beta_x": "beta_x at (0, y_j), = -alpha_y by the free-edge condition (rad)",
+}
+
+_INPUT_DESC = {
+    "U1": "shear force U1 at the actuated edge (1, y_j); w_x = alpha + U1 eps/a there (dimensionless)",
+    "U2": "bending moment U2 at (1, y_j); alpha_x = U2 there (dimensionless)",
+    "U3": "twisting moment U3 at (1, y_j); beta_x = -alpha_y + U3 there (dimensionless)",
+}
+
+# value kinds of the real buffer
+_PAR, _IN, _EDGE, _ENERGY, _FIELD = range(5)
+
+
+class ElasticPlate(Fmi2Slave):
+    """The 2-D elastic plate (paper ``eq_2dwave``) under boundary control at x = 1."""
+
+    author = "plate-flutter-fmu"
+    description = ("2-D elastic plate with piston-theory flow (Huang & Wang), Galerkin FEM with an "
+                   "exact trapezoidal (Newmark average-acceleration) stepper; boundary loads at x = 1, "
+                   "measurements at the free edge x = 0")
+    version = "0.1.0"
+    # No step size: a host's longer communication steps are split internally into
+    # dt_max sub-steps, so the accuracy does not depend on the host's choice.
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0)
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        # Cheap on purpose: the builder instantiates this class; the
+        # discretization is built in exit_initialization_mode.
+        self._model: PlateModel | None = None
+        self._state: PlateState | None = None
+        self._start_time = 0.0
+        self._kind: list[int] = []
+        self._values: list[float] = []
+        self._names: dict[str, int] = {}
+        for name, default in INTEGER_PARAMETERS.items():
+            setattr(self, name, int(default[0]))
+        for name, (default, desc) in REAL_PARAMETERS.items():
+            self._add(Real(name, description=desc, causality=Fmi2Causality.parameter,
+                           variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact), _PAR, default)
+        for name, (default, desc) in INTEGER_PARAMETERS.items():
+            self.register_variable(Integer(name, description=desc, causality=Fmi2Causality.parameter,
+                                           variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact),
+                                   nested=False)
+            self._kind.append(-1)  # keep the real buffer indexed by value reference
+            self._values.append(0.0)
+        for fam in ("U1", "U2", "U3"):
+            for j in range(1, NS + 1):
+                self._add(Real(f"{fam}[{j}]", description=f"{_INPUT_DESC[fam]}; station j = {j}",
+                               causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
+                               initial=Fmi2Initial.exact), _IN, 0.0)
+        out = dict(causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
+                   initial=Fmi2Initial.calculated)
+        for fam, desc in EDGE_OUTPUTS.items():
+            for j in range(1, NS + 1):
+                self._add(Real(f"{fam}[{j}]", description=f"{desc}; station j = {j}", **out), _EDGE)
+        self._add(Real("energy", description="Omega_a of Corollary 1: |w|_H1^2+|alpha|_H1^2+|beta|_H1^2"
+                       "+|w_t|^2+|alpha_t|^2+|beta_t|^2 over the plate, H1 = L2 plus gradient "
+                       "(dimensionless; not conserved by the dynamics)", **out), _ENERGY)
+        self._add(Real("energy_physical", description="mechanical energy 1/2 int a w_t^2 + mu1 alpha_t^2 "
+                       "+ mu2 beta_t^2 + (a/eps)[(w_x-alpha)^2+(w_y-beta)^2] + alpha_x^2 + beta_y^2 "
+                       "+ (alpha_y+beta_x)^2; conserved when theta = xi = damping = 0 and U = 0 "
+                       "(dimensionless)", **out), _ENERGY)
+        xf = field_x_grid(NXF)
+        for fam, unit in (("w", "dimensionless"), ("alpha", "rad"), ("beta", "rad")):
+            for i in range(1, NXF + 1):
+                for j in range(1, NS + 1):
+                    self._add(Real(f"{fam}_field[{i},{j}]", description=f"{fam} at x_{i} = {xf[i - 1]:.6g}, "
+                                   f"station y_{j} = ({j}-1) L/({NS}-1) ({unit})", **out), _FIELD)
+        self._kind_arr = np.asarray(self._kind)
+        self._buf = np.asarray(self._values, dtype=float)
+        self._in_vr = np.flatnonzero(self._kind_arr == _IN)  # U1[1..Ns], U2[..], U3[..]
+        self._edge_vr = np.flatnonzero(self._kind_arr == _EDGE)
+        self._energy_vr = np.flatnonzero(self._kind_arr == _ENERGY)
+        self._field_vr = np.flatnonzero(self._kind_arr == _FIELD)
+        self._stale = {_EDGE: True, _ENERGY: True, _FIELD: True}
+        self._xf = xf
+
+    # ------------------------------------------------------------------ registration
+    def _add(self, var: Real, kind: int, value: float = 0.0) -> None:
+        vr = len(self._kind)
+        # Getter/setter for pythonfmu's own per-variable paths (start values at
+        # build time, default state handling); the FMI calls use get_real/set_real.
+        var.getter = lambda vr=vr: float(self.get_real([vr])[0])
+        if kind in (_PAR, _IN):
+            var.setter = lambda v, vr=vr: self.set_real([vr], [v])
+        self.register_variable(var, nested=False)
+        assert var.value_reference == vr
+        self._kind.append(kind)
+        self._values.append(float(value))
+        self._names[var.name] = vr
+
+    # ------------------------------------------------------------------ FMI
+    def setup_experiment(self, start_time: float, stop_time: float | None = None, tolerance: float | None = None) -> None:
+        self._start_time = float(start_time)
+
+    def exit_initialization_mode(self) -> None:
+        values = {name: float(self._buf[self._names[name]]) for name in REAL_PARAMETERS}
+        try:
+            params = PlateParameters(**{k: values[k] for k in ("eps", "mu1", "mu2", "a", "theta", "xi", "L")})
+            grid = PlateGrid(nx=self.nx, x_order=self.x_order, ny_per_station=self.ny_per_station, stations=NS)
+            for name in ("damping", "ic_scale", "dt_max"):
+                if not math.isfinite(values[name]):
+                    raise ParameterError(f"{name} = {values[name]!r} must be finite")
+            if values["damping"] < 0.0:
+                raise ParameterError(f"damping = {values['damping']!r} must be >= 0")
+            if values["dt_max"] <= 0.0:
+                raise ParameterError(f"dt_max = {values['dt_max']!r} must be > 0")
+            model = PlateModel(params, grid, damping=values["damping"], dt_max=values["dt_max"])
+            state = model.initial_state(values["ic_scale"], t0=self._start_time)
+        except (ParameterError, PlateError) as exc:
+            msg = f"ElasticPlate initialization failed: {exc}"
+            self.log(msg, Fmi2Status.error)
+            raise ParameterError(msg) from exc
+        self._model, self._state = model, state
+        self._mark_stale()
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self._model is None or self._state is None:
+            self.log("doStep before initialization", Fmi2Status.error)
+            return False
+        if abs(current_time - self._state.t) > 0.5 * abs(step_size) + 1e-12:
+            self.log(f"doStep at t = {current_time!r}, but the plate is at t = {self._state.t!r}; step refused",
+                     Fmi2Status.discard)
+            return False
+        u = self._buf[self._in_vr]
+        try:
+            new = self._model.step(PlateState(float(current_time), self._state.z), step_size,
+                                   u[:NS], u[NS : 2 * NS], u[2 * NS :])
+        except PlateError as exc:  # NaN/Inf input, bad step size, blow-up: state unchanged
+            self.log(f"ElasticPlate doStep from t = {current_time:.9g} failed: {exc}", Fmi2Status.discard)
+            return False
+        self._state = new
+        self._mark_stale()
+        return True
+
+    # ------------------------------------------------------------------ vectorized access
+    def _mark_stale(self) -> None:
+        for k in self._stale:
+            self._stale[k] = True
+
+    def _refresh(self, kind: int) -> None:
+        model, state = self._model, self._state
+        if model is None or state is None:
+            self._buf[self._vr_of(kind)] = 0.0  # before initialization: nothing computed yet
+            return
+        if kind == _EDGE:
+            self._buf[self._edge_vr] = model.edge_output_array(state).ravel()
+        elif kind == _ENERGY:
+            self._buf[self._energy_vr] = model.energies(state)
+        elif kind == _FIELD:
+            fields = model.field_outputs(state, self._xf)
+            self._buf[self._field_vr] = np.concatenate([f.ravel() for f in fields])
+        self._stale[kind] = False
+
+    def _vr_of(self, kind: int) -> np.ndarray:
+        return {_EDGE: self._edge_vr, _ENERGY: self._energy_vr, _FIELD: self._field_vr}[kind]
+
+    def get_real(self, vrs: list[int]) -> list[float]:
+        v = np.asarray(vrs, dtype=np.intp)
+        if v.size == 0:
+            return []
+        if v.min() < 0 or v.max() >= self._kind_arr.size:
+            raise ValueError(f"value reference out of range: {vrs}")
+        kinds = self._kind_arr[v]
+        if kinds.min() < 0:
+            raise TypeError(f"value reference {int(v[kinds < 0][0])} is not of type Real")
+        if any(self._stale.values()):
+            for kind, stale in self._stale.items():
+                if stale and (kinds == kind).any():
+                    self._refresh(kind)
+        return self._buf[v].tolist()
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        v = np.asarray(vrs, dtype=np.intp)
+        if v.size == 0:
+            return
+        kinds = self._kind_arr[v]
+        bad = (kinds != _IN) & ((kinds != _PAR) | (self._model is not None))
+        if bad.any():
+            name = self.vars[int(v[bad][0])].name
+            raise ValueError(f"{name} cannot be set now (only inputs, and parameters before the end of "
+                             "initialization, are settable)")
+        # NaN/Inf inputs are stored as given and refused by do_step, so that the
+        # failure is reported by the step (fmi2Discard) with the state unchanged.
+        self._buf[v] = np.asarray(values, dtype=float)
+
+    # ------------------------------------------------------------------ FMU state
+    def _get_fmu_state(self) -> dict[str, Any]:
+        if self._state is None:
+            raise RuntimeError("getFMUstate before initialization is not supported")
+        return {"t": self._state.t, "z": self._state.z.copy(), "inputs": self._buf[self._in_vr].copy()}
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        if self._model is None:
+            raise RuntimeError("setFMUstate before initialization is not supported")
+        z = np.array(state["z"], dtype=complex)  # copy: a saved state can be restored many times
+        if z.shape != self._model.rest_state().z.shape:
+            raise ValueError(f"FMU state of shape {z.shape} does not fit this discretization")
+        self._state = PlateState(float(state["t"]), z)
+        self._buf[self._in_vr] = np.asarray(state["inputs"], dtype=float)
+        self._mark_stale()
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
+        buf = io.BytesIO()
+        np.savez(buf, t=np.float64(state["t"]), z=state["z"], inputs=state["inputs"])
+        return buf.getvalue()
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes) -> dict[str, Any]:
+        with np.load(io.BytesIO(bytes(data)), allow_pickle=False) as f:  # never unpickle host data
+            return {"t": float(f["t"]), "z": f["z"].copy(), "inputs": f["inputs"].copy()}

@@ -1,0 +1,170 @@
+"""The paper's initial state, per Fourier mode, as 1-D profiles in x.
+
+The paper (simulation section) gives, for every mode n, the ODE states
+``X_n = (x1, x2, x3) = (w_n(0), alpha_n(0), beta_n(0)) = (0.01, 0.02, 0.01)`` and
+the Riemann variables ``p = q = r = s = u = v = 0.01 sin(pi x)``. This module
+inverts the Riemann transform (``eq_riemann``..``eq_rie``)::
+
+    p = k1 (w_x + sqrt(eps) w_t),   q = k2 (w_x - sqrt(eps) w_t),
+    r = alpha_x + sqrt(mu1) alpha_t, s = alpha_x - sqrt(mu1) alpha_t,
+    u = beta_x + sqrt(mu2) beta_t,   v = beta_x - sqrt(mu2) beta_t,
+
+with ``k1(x) = exp(sqrt(eps) c1bar x)``, ``k2(x) = exp(sqrt(eps) c2bar x)``, so::
+
+    w_x = (p/k1 + q/k2)/2,        w_t = (p/k1 - q/k2)/(2 sqrt(eps)),
+    alpha_x = (r + s)/2,          alpha_t = (r - s)/(2 sqrt(mu1)),
+    beta_x = (u + v)/2,           beta_t = (u - v)/(2 sqrt(mu2)),
+    w = x1 + int_0^x w_x,  alpha = x2 + int_0^x alpha_x,  beta = x3 + int_0^x beta_x.
+
+The paper's Appendix E (``convert``) lacks the 1/2 in the w line; ``eq:w1`` and
+the above have it (NOTES section 3, item 5). The integrals are evaluated in
+closed form, so the profiles are exact at any x.
+
+Nothing here imports pythonfmu; the controller side can reuse the functions.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .parameters import ParameterError, PlateParameters, check_mode
+
+__all__ = [
+    "ModalInitialValues",
+    "ModalProfiles",
+    "paper_modal_initial_state",
+    "PAPER_W_MODES",
+    "PAPER_BETA_MODES",
+]
+
+#: Fourier modes of w and alpha in the paper's initial state (sin(0) = 0 removes n = 0).
+PAPER_W_MODES: tuple[int, ...] = (1, 2, 3)
+#: Fourier modes of beta in the paper's initial state (cos(0 y) = 1 keeps n = 0).
+PAPER_BETA_MODES: tuple[int, ...] = (0, 1, 2, 3)
+
+
+@dataclass(frozen=True)
+class ModalInitialValues:
+    """Initial values of one mode in the paper's Riemann form (all dimensionless).
+
+    Parameters
+    ----------
+    x1, x2, x3 : float
+        ``w_n(0)``, ``alpha_n(0)``, ``beta_n(0)`` at t = 0 (the ODE state X_n).
+    riemann_amplitude : float
+        ``A`` in ``p = q = r = s = u = v = A sin(pi x)``.
+    """
+
+    x1: float = 0.01
+    x2: float = 0.02
+    x3: float = 0.01
+    riemann_amplitude: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("x1", "x2", "x3", "riemann_amplitude"):
+            value = getattr(self, name)
+            try:
+                v = float(value)
+            except (TypeError, ValueError) as exc:
+                raise ParameterError(f"{name} = {value!r} is not a number") from exc
+            if not math.isfinite(v):
+                raise ParameterError(f"{name} = {v!r} must be finite")
+            object.__setattr__(self, name, v)
+
+
+@dataclass(frozen=True)
+class ModalProfiles:
+    """The nine 1-D profiles of one Fourier mode at t = 0, sampled at ``x``.
+
+    Attributes are arrays of the shape of ``x``: ``w, w_x, w_t, alpha, alpha_x,
+    alpha_t, beta, beta_x, beta_t`` (the mode-n coefficients ``w_n(0, x)`` etc.).
+    """
+
+    n: int
+    x: np.ndarray
+    w: np.ndarray
+    w_x: np.ndarray
+    w_t: np.ndarray
+    alpha: np.ndarray
+    alpha_x: np.ndarray
+    alpha_t: np.ndarray
+    beta: np.ndarray
+    beta_x: np.ndarray
+    beta_t: np.ndarray
+
+
+def _int_sin_exp(c: float, x: np.ndarray) -> np.ndarray:
+    """``int_0^x sin(pi t) exp(-c t) dt`` in closed form (valid for every real c)."""
+    pi = math.pi
+    return (pi - np.exp(-c * x) * (c * np.sin(pi * x) + pi * np.cos(pi * x))) / (c * c + pi * pi)
+
+
+def paper_modal_initial_state(
+    params: PlateParameters,
+    n: int,
+    x: np.ndarray,
+    values: ModalInitialValues | None = None,
+    scale: float = 1.0,
+) -> ModalProfiles:
+    """Profiles ``w_n(0, x)``, ``w_n,x``, ``w_n,t``, ... of the paper's initial state.
+
+    Parameters
+    ----------
+    params : PlateParameters
+        Uses ``eps``, ``mu1``, ``mu2`` and ``c1bar``, ``c2bar`` (Riemann weights).
+    n : int
+        Fourier mode (>= 0). The paper uses the same values for every mode, so
+        the profiles do not depend on n; it is validated and recorded so that
+        callers cannot mix modes up. In the 2-D plate w and alpha have no n = 0
+        part (``sin 0 = 0``): callers building 2-D fields use these profiles
+        for w and alpha only with n >= 1 (``PAPER_W_MODES``).
+    x : array_like
+        Points in [0, 1].
+    values : ModalInitialValues, optional
+        ``x1, x2, x3`` and the Riemann amplitude; the paper's by default.
+    scale : float
+        Multiplies every profile (0 gives rest).
+
+    Returns
+    -------
+    ModalProfiles
+    """
+    n = check_mode(n)
+    values = ModalInitialValues() if values is None else values
+    scale = float(scale)
+    if not math.isfinite(scale):
+        raise ParameterError(f"ic_scale = {scale!r} must be finite")
+    x = np.asarray(x, dtype=float)
+    if x.size and (np.nanmin(x) < 0.0 or np.nanmax(x) > 1.0 or not np.isfinite(x).all()):
+        raise ParameterError("x must lie in [0, 1]")
+    A = values.riemann_amplitude
+    se = math.sqrt(params.eps)
+    c1 = se * params.c1bar  # k1 = exp(c1 x)
+    c2 = se * params.c2bar  # k2 = exp(c2 x)
+    sin = np.sin(math.pi * x)
+    e1 = np.exp(-c1 * x)
+    e2 = np.exp(-c2 * x)
+    # p/k1 = A sin e1, q/k2 = A sin e2; r = s = u = v = A sin.
+    w_x = 0.5 * A * sin * (e1 + e2)
+    w_t = A * sin * (e1 - e2) / (2.0 * se)
+    w = values.x1 + 0.5 * A * (_int_sin_exp(c1, x) + _int_sin_exp(c2, x))
+    alpha_x = A * sin
+    alpha = values.x2 + A * (1.0 - np.cos(math.pi * x)) / math.pi
+    beta_x = A * sin
+    beta = values.x3 + A * (1.0 - np.cos(math.pi * x)) / math.pi
+    zero = np.zeros_like(x)  # r = s and u = v: no rotation rates
+    return ModalProfiles(
+        n=n,
+        x=x,
+        w=scale * w,
+        w_x=scale * w_x,
+        w_t=scale * w_t,
+        alpha=scale * alpha,
+        alpha_x=scale * alpha_x,
+        alpha_t=zero.copy(),
+        beta=scale * beta,
+        beta_x=scale * beta_x,
+        beta_t=zero.copy(),
+    )

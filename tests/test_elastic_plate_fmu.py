@@ -1,0 +1,347 @@
+"""FMU-level tests of ElasticPlate (built with pythonfmu 0.7, driven by fmpy 0.3.32).
+
+The FMI mechanics are tested on a small grid (``nx = 2``, quadratic, one element
+per station interval) set through the grid parameters, which keeps
+initialization in the 0.1 s range; the fresh-process test uses the defaults.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+import zipfile
+from ctypes import byref
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.validation import validate_fmu
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from conftest_plate import build_elastic_plate_fmu  # noqa: E402
+
+NS = 37
+NXF = 5
+SMALL = {"nx": 2, "x_order": 2, "ny_per_station": 1}
+EDGE = ("w", "w_t", "w_x", "alpha", "alpha_t", "alpha_x", "beta", "beta_t", "beta_x")
+
+
+@pytest.fixture(scope="module")
+def fmu_path(tmp_path_factory) -> Path:
+    return build_elastic_plate_fmu(tmp_path_factory.mktemp("plate_fmu"), stations=NS, field_rows=NXF)
+
+
+@pytest.fixture(scope="module")
+def unzipped(fmu_path, tmp_path_factory):
+    return extract(str(fmu_path), unzipdir=str(tmp_path_factory.mktemp("plate_unzip")))
+
+
+@pytest.fixture(scope="module")
+def md(fmu_path):
+    return read_model_description(str(fmu_path))
+
+
+#: Log messages by instance name. fmpy's native logger proxy keeps one Python
+#: callback per process, so messages are routed by the instance name they carry.
+LOG: dict[str, list[tuple[int, str]]] = {}
+
+
+def _logger(env, instance, status, category, message):
+    LOG.setdefault(instance.decode(), []).append((int(status), message.decode(errors="replace")))
+
+
+class Plate:
+    """One fmpy instance of the FMU with a capturing logger."""
+
+    def __init__(self, md, unzipped: str, name: str, start: dict | None = None, init: bool = True):
+        from fmpy import calloc, free
+        from fmpy.logging import addLoggerProxy
+
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        LOG[name] = []
+        self.messages = LOG[name]
+        self._cb = fmi2CallbackFunctions()
+        self._cb.logger = fmi2CallbackLoggerTYPE(_logger)
+        self._cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(self._cb))
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier="ElasticPlate",
+                             instanceName=name)
+        self.fmu.instantiate(callbacks=self._cb, loggingOn=True)
+        self.t = 0.0
+        self.start = dict(SMALL, **(start or {}))
+        if init:
+            self.initialize()
+
+    def initialize(self) -> None:
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        for name, value in self.start.items():
+            if name in SMALL:
+                self.fmu.setInteger([self.vr[name]], [int(value)])
+            else:
+                self.fmu.setReal([self.vr[name]], [float(value)])
+        self.fmu.exitInitializationMode()
+
+    def vrs(self, names) -> list[int]:
+        return [self.vr[n] for n in names]
+
+    def set_inputs(self, U1, U2, U3) -> None:
+        names = [f"U{k}[{j}]" for k in (1, 2, 3) for j in range(1, NS + 1)]
+        self.fmu.setReal(self.vrs(names), list(np.concatenate([U1, U2, U3])))
+
+    def edge(self) -> np.ndarray:
+        return np.array(self.fmu.getReal(self.vrs(f"{n}[{j}]" for n in EDGE for j in range(1, NS + 1))))
+
+    def outputs(self) -> np.ndarray:
+        names = [f"{n}[{j}]" for n in EDGE for j in range(1, NS + 1)] + ["energy", "energy_physical"]
+        names += [f"{f}_field[{i},{j}]" for f in ("w", "alpha", "beta") for i in range(1, NXF + 1)
+                  for j in range(1, NS + 1)]
+        return np.array(self.fmu.getReal(self.vrs(names)))
+
+    def step(self, dt: float = 1e-3) -> None:
+        self.fmu.doStep(self.t, dt)
+        self.t += dt
+
+    def free(self) -> None:
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+def loads(i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Deterministic, varying boundary loads for step i."""
+    y = np.linspace(0.0, 1.0, NS)
+    return 0.01 * np.sin(3 * y + 0.1 * i), 0.02 * np.cos(y - 0.05 * i), 0.005 * np.ones(NS) * (i % 3)
+
+
+# --------------------------------------------------------------------------- the model description
+def test_validate_fmu_reports_no_problem(fmu_path):
+    assert validate_fmu(str(fmu_path)) == []
+
+
+def test_variables_follow_the_contract(fmu_path, md):
+    by_name = {v.name: v for v in md.modelVariables}
+    for fam in ("U1", "U2", "U3"):
+        for j in range(1, NS + 1):
+            v = by_name[f"{fam}[{j}]"]
+            assert (v.causality, v.variability, float(v.start)) == ("input", "continuous", 0.0)
+    for name in [f"{n}[{j}]" for n in EDGE for j in range(1, NS + 1)] + ["energy", "energy_physical"] + [
+        f"{f}_field[{i},{j}]" for f in ("w", "alpha", "beta") for i in range(1, NXF + 1) for j in range(1, NS + 1)
+    ]:
+        assert by_name[name].causality == "output"
+    paper = {"eps": 3.0, "mu1": 1.8, "mu2": 0.2, "a": 0.2, "theta": 0.057, "xi": 0.2, "L": 9.0,
+             "damping": 0.0, "ic_scale": 1.0}
+    for name, value in paper.items():
+        v = by_name[name]
+        assert (v.causality, v.variability, v.type) == ("parameter", "fixed", "Real")
+        assert float(v.start) == value
+    for name in ("nx", "x_order", "ny_per_station"):
+        assert (by_name[name].causality, by_name[name].type) == ("parameter", "Integer")
+    assert md.coSimulation.modelIdentifier == "ElasticPlate"
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    # every ScalarVariable declares causality, variability and initial, and says what it is
+    with zipfile.ZipFile(fmu_path) as zf:
+        root = ET.fromstring(zf.read("modelDescription.xml"))
+    for sv in root.iter("ScalarVariable"):
+        assert {"causality", "variability", "initial"} <= set(sv.attrib), sv.get("name")
+        desc = sv.get("description", "")
+        assert "(" in desc and len(desc) > 20, sv.get("name")  # meaning plus units in parentheses
+
+
+# --------------------------------------------------------------------------- running it
+def test_simulate_fmu_in_a_fresh_process(fmu_path, tmp_path):
+    """Default parameters and grid, a working directory that holds only the FMU."""
+    work = tmp_path / "run"
+    work.mkdir()
+    shutil.copy2(fmu_path, work / "ElasticPlate.fmu")
+    script = textwrap.dedent("""
+        import json, sys
+        from fmpy import simulate_fmu
+        r = simulate_fmu("ElasticPlate.fmu", stop_time=0.05, step_size=1e-3, output_interval=1e-3,
+                         output=["w[10]", "beta_x[10]", "energy_physical"])
+        mods = {m: getattr(sys.modules[m], "__file__", "") for m in ("fmu_plate", "elastic_plate_fmu")}
+        print(json.dumps({"t": r["time"].tolist(), "w": r["w[10]"].tolist(),
+                          "bx": r["beta_x[10]"].tolist(), "e": r["energy_physical"].tolist(), "mods": mods}))
+    """)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    proc = subprocess.run([sys.executable, "-c", script], cwd=work, env=env, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert sorted(os.listdir(work)) == ["ElasticPlate.fmu"]
+    res = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert len(res["t"]) == 51 and res["t"][-1] == pytest.approx(0.05)
+    for path in res["mods"].values():  # the bundled code ran, not the source tree
+        assert "/work/main" not in path and path.endswith(".py")
+    # w at (0, L/4) from the paper's state: 0.01 (sin(pi/4) + sin(pi/2) + sin(3 pi/4))
+    assert res["w"][0] == pytest.approx(0.01 * (1 + math.sqrt(2)), abs=1e-12)
+    assert np.all(np.isfinite(res["w"])) and np.all(np.isfinite(res["bx"]))
+    assert np.ptp(res["e"]) < 1e-3 * res["e"][0]
+
+
+def test_energy_physical_conserved_through_the_fmu(md, unzipped):
+    plate = Plate(md, unzipped, "conservative", {"theta": 0.0, "xi": 0.0})
+    vr = plate.vrs(["energy_physical", "energy"])
+    e0, omega0 = plate.fmu.getReal(vr)
+    drift = 0.0
+    for second in range(10):
+        for _ in range(1000):
+            plate.step(1e-3)
+        e, omega = plate.fmu.getReal(vr)
+        drift = max(drift, abs(e / e0 - 1.0))
+    plate.free()
+    assert drift < 1e-6  # 10 s, U = 0, theta = xi = damping = 0
+    assert omega != pytest.approx(omega0, rel=1e-3)  # Omega_a is a norm, not the conserved energy
+
+
+def test_fmu_state_rollback_replays_identically(md, unzipped):
+    plate = Plate(md, unzipped, "rollback", {"theta": 0.3})
+    for i in range(10):
+        plate.set_inputs(*loads(i))
+        plate.step()
+    saved, t_saved = plate.fmu.getFMUstate(), plate.t
+    blob = plate.fmu.serializeFMUstate(saved)
+
+    def run():
+        outs = []
+        for i in range(10, 30):
+            plate.set_inputs(*loads(i))
+            plate.step()
+            outs.append(plate.outputs())
+        return np.array(outs)
+
+    first = run()
+    plate.fmu.setFMUstate(saved)
+    plate.t = t_saved
+    second = run()
+    restored = plate.fmu.deSerializeFMUstate(blob)
+    plate.fmu.setFMUstate(restored)
+    plate.t = t_saved
+    third = run()
+    plate.fmu.freeFMUstate(saved)
+    plate.fmu.freeFMUstate(restored)
+    plate.free()
+    assert np.abs(first).max() > 0.0
+    np.testing.assert_array_equal(second, first)
+    np.testing.assert_array_equal(third, first)
+
+
+def test_two_instances_in_one_process_do_not_interfere(md, unzipped):
+    a = Plate(md, unzipped, "a")
+    b = Plate(md, unzipped, "b", {"xi": 0.0, "ic_scale": 0.5})
+    out_a, out_b = [], []
+    for i in range(20):
+        a.set_inputs(*loads(i))
+        b.set_inputs(*(-u for u in loads(i)))
+        a.step()
+        b.step()
+        out_a.append(a.outputs())
+        out_b.append(b.outputs())
+    a.free()
+    b.free()
+    c = Plate(md, unzipped, "c")  # a alone, afterwards
+    out_c = []
+    for i in range(20):
+        c.set_inputs(*loads(i))
+        c.step()
+        out_c.append(c.outputs())
+    c.free()
+    np.testing.assert_array_equal(np.array(out_a), np.array(out_c))
+    assert np.abs(np.array(out_a) - np.array(out_b)).max() > 1e-3
+
+
+# --------------------------------------------------------------------------- bad input
+def test_nan_input_discards_the_step_and_keeps_the_state(md, unzipped):
+    plate = Plate(md, unzipped, "nan")
+    twin = Plate(md, unzipped, "twin")
+    for p in (plate, twin):
+        p.set_inputs(*loads(0))
+        p.step()
+    before = plate.outputs()
+    U1, U2, U3 = loads(1)
+    U2 = U2.copy()
+    U2[4] = np.nan
+    plate.set_inputs(U1, U2, U3)
+    with pytest.raises(FMICallException) as err:
+        plate.fmu.doStep(plate.t, 1e-3)
+    assert err.value.status == 2  # fmi2Discard
+    assert any("U2[5]" in m and "not finite" in m for _, m in plate.messages), plate.messages
+    np.testing.assert_array_equal(plate.outputs(), before)
+    plate.set_inputs(*loads(1))  # a finite retry from the same time continues the run
+    twin.set_inputs(*loads(1))
+    plate.step()
+    twin.step()
+    np.testing.assert_array_equal(plate.outputs(), twin.outputs())
+    U1 = U1.copy()
+    U1[0] = np.inf
+    plate.set_inputs(U1, *loads(2)[1:])
+    with pytest.raises(FMICallException):
+        plate.fmu.doStep(plate.t, 1e-3)
+    plate.free()
+    twin.free()
+
+
+_BAD_PARAMETER_CHILD = r"""
+import json, sys
+sys.path.insert(0, sys.argv[1])
+from test_elastic_plate_fmu import LOG, Plate
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+md = read_model_description(sys.argv[2])
+unzipped = extract(sys.argv[2])
+out = {}
+for name, value in json.loads(sys.argv[3]):
+    plate = Plate(md, unzipped, "bad_" + name, {name: value}, init=False)
+    try:
+        plate.initialize()
+        out[name] = None
+    except FMICallException as exc:
+        out[name] = [exc.status, " ".join(m for _, m in LOG["bad_" + name])]
+    # pythonfmu 0.7 answers a Python exception with fmi2Fatal and has already
+    # released the instance; FMI allows no further call (freeInstance would
+    # release it twice), so the instance is left alone in this throw-away process.
+print(json.dumps(out))
+"""
+
+
+def test_bad_parameter_fails_initialization_naming_it(fmu_path):
+    cases = [("eps", -1.0), ("mu1", 5.0), ("damping", -0.1), ("nx", 0), ("ic_scale", float("inf"))]
+    proc = subprocess.run([sys.executable, "-c", _BAD_PARAMETER_CHILD, str(Path(__file__).parent), str(fmu_path),
+                           json.dumps(cases)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    expected_words = {"eps": ["eps"], "mu1": ["eps", "mu1"], "damping": ["damping"], "nx": ["nx"],
+                      "ic_scale": ["ic_scale"]}
+    for name, words in expected_words.items():
+        assert out[name] is not None, f"{name}: initialization did not fail"
+        status, text = out[name]
+        assert status == 4 and "initialization failed" in text  # fmi2Fatal: pythonfmu's only error path
+        for word in words:
+            assert f"{word}=" in text or f"{word} =" in text, text
+
+
+def test_blow_up_is_reported_and_the_state_kept(md, unzipped):
+    plate = Plate(md, unzipped, "blowup")
+    before = plate.outputs()
+    plate.set_inputs(np.full(NS, 1e300), np.zeros(NS), np.zeros(NS))
+    with pytest.raises(FMICallException) as err:
+        plate.fmu.doStep(0.0, 1e-3)
+    assert err.value.status == 2
+    assert any("blew up" in m for _, m in plate.messages), plate.messages
+    after = plate.outputs()
+    plate.free()
+    np.testing.assert_array_equal(after, before)
+    assert np.all(np.isfinite(after))

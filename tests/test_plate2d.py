@@ -1,0 +1,338 @@
+"""Tests of the plate's numerical core (fmu_plate.plate2d) and initial state (fmu_plate.initial)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fmu_plate.initial import ModalInitialValues, paper_modal_initial_state
+from fmu_plate.parameters import ParameterError, PlateParameters
+from fmu_plate.plate2d import (
+    PlateBlowUpError,
+    PlateGrid,
+    PlateInputError,
+    PlateModel,
+    assemble_reference,
+    newmark_reference,
+    reference_block_transform,
+    y_matrices_q1,
+    y_transforms,
+)
+
+PAPER = PlateParameters()
+CONSERVATIVE = PAPER.replace(theta=0.0, xi=0.0)
+FAMILIES = (slice(0, 3), slice(3, 6), slice(6, 10))  # w_1..3, alpha_1..3, beta_0..3
+
+
+def family_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest difference within each family, relative to that family's largest amplitude in b."""
+    return max(float(np.abs(a[f] - b[f]).max() / np.abs(b[f]).max()) for f in FAMILIES)
+
+
+def edge_amplitudes_at_10(grid: PlateGrid, params: PlateParameters = PAPER) -> np.ndarray:
+    """Free-edge modal amplitudes at t = 10 from the paper's state, U = 0, dt = 1 ms.
+
+    The paper's state lives in transform indices 0..3 and the blocks are exactly
+    decoupled (tested below), so only those blocks are built. ``step(state, 10)``
+    with ``dt_max = 1e-3`` is 10 000 trapezoidal steps in closed form.
+    """
+    model = PlateModel(params, grid, dt_max=1e-3, blocks=[0, 1, 2, 3])
+    return model.free_edge_amplitudes(model.step(model.initial_state(), 10.0))
+
+
+def nodal_vectors(model: PlateModel, fields) -> tuple[np.ndarray, np.ndarray]:
+    """Reference-system ordering of nodal fields (w, alpha interior in y; beta all nodes)."""
+    ny = model.grid.ny
+    get = (lambda f: getattr(fields, f)) if not isinstance(fields, dict) else fields.__getitem__
+    q = np.concatenate([get("w")[:, 1:ny].ravel(), get("alpha")[:, 1:ny].ravel(), get("beta").ravel()])
+    v = np.concatenate([get("w_t")[:, 1:ny].ravel(), get("alpha_t")[:, 1:ny].ravel(), get("beta_t").ravel()])
+    return q, v
+
+
+# --------------------------------------------------------------------------- the exact y decoupling
+def test_y_transforms_diagonalise_q1_matrices_exactly():
+    ny, L = 12, 9.0
+    ym = y_matrices_q1(ny, L)
+    S, C, D = y_transforms(ny)
+    I = slice(1, ny)
+    for A in (ym.M, ym.K):
+        Ts = S[I, I].T @ A[I, I] @ S[I, I]  # sine space (Dirichlet at y = 0, L)
+        Tc = C.T @ A @ C  # cosine space (natural)
+        for T in (Ts, Tc):
+            off = T - np.diag(np.diag(T))
+            assert np.abs(off).max() <= 1e-13 * np.abs(T).max()
+    F = S[I, I].T @ ym.F[I, :] @ C  # the mixed matrix maps cosine k onto sine k
+    assert np.abs(F - np.diag(np.diag(F, 1)) @ np.eye(ny - 1, ny + 1, 1)).max() <= 1e-13
+    np.testing.assert_allclose(np.diag(F, 1), np.sin(np.pi * np.arange(1, ny) / ny), rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("damping", [0.0, 0.02])
+def test_kron_assembly_splits_into_x_blocks(damping):
+    """T^T A T of the kron-assembled 2-D matrices is block diagonal, blocks = PlateModel's."""
+    params = PAPER.replace(theta=0.3, xi=0.7)  # make the flow terms visible
+    grid = PlateGrid(nx=3, x_order=3, ny_per_station=2, stations=5)
+    ref = assemble_reference(params, grid, damping)
+    model = PlateModel(params, grid, damping=damping)
+    T, blocks = reference_block_transform(grid)
+    assert sorted(np.concatenate(blocks).tolist()) == list(range(T.shape[1]))
+    for name, A in (("M", ref.M), ("C", ref.C), ("K", ref.K)):
+        At = (T.T @ A @ T).toarray()
+        inside = np.zeros(At.shape, bool)
+        for b in blocks:
+            inside[np.ix_(b, b)] = True
+        off = np.abs(At[~inside]).max()
+        assert off <= 1e-13 * np.abs(At).max(), f"{name}: off-block entry {off:.2e}"
+        for k, b in enumerate(blocks):
+            mine = dict(zip("MCK", model.block_matrices(k)[:3]))[name]
+            np.testing.assert_allclose(At[np.ix_(b, b)], mine, rtol=0, atol=1e-12 * np.abs(mine).max())
+
+
+def test_block_statics_solve_the_mode_equations_with_their_edge_conditions():
+    """Independent check of the weak form: static block solve vs a BVP solver on the strong form.
+
+    For transform index k the y operators act as the discrete symbols
+    K2 = kappa_k/mu_k (for n^2 pi^2/L^2) and K1 = sigma_k/mu_k (for n pi/L); the
+    mode equations of ``eq_1dwave`` (time derivatives zero) with the free edge at
+    x = 0 and the loads U1, U2, U3 at x = 1 must then be solved by the x elements.
+    """
+    from scipy.integrate import solve_bvp
+
+    from fmu_plate.plate2d import _y_symbols
+
+    grid = PlateGrid(nx=6, x_order=4, ny_per_station=1, stations=5)
+    model = PlateModel(PAPER, grid)
+    k = 1
+    _, _, K, _, B = model.block_matrices(k)
+    mu, kap, sig = (s[k] for s in _y_symbols(grid.ny, PAPER.L))
+    K2, K1, kk, xi = kap / mu, sig / mu, PAPER.kGh, PAPER.xi
+    u = np.array([0.3, -0.2, 0.1])
+    q = np.linalg.solve(K, B @ (mu * u))  # mu: the y integral of the load against the mode
+
+    def rhs(x, Y):
+        w, wp, a, ap, b, bp = Y
+        return np.vstack([wp, ap + K2 * w - K1 * b - xi * wp, ap, -kk * (wp - a) + K2 * a + K1 * bp,
+                          bp, K2 * b - kk * (K1 * w - b) - K1 * ap])
+
+    def bc(Y0, Y1):  # free edge at 0; w_x = alpha + U1/k, alpha_x = U2, beta_x = -K1 alpha + U3 at 1
+        return np.array([Y0[1] - Y0[2], Y0[3], Y0[5] + K1 * Y0[2],
+                         kk * (Y1[1] - Y1[2]) - u[0], Y1[3] - u[1], Y1[5] + K1 * Y1[2] - u[2]])
+
+    x = np.linspace(0.0, 1.0, 201)
+    sol = solve_bvp(rhs, bc, x, np.zeros((6, x.size)), tol=1e-10, max_nodes=100000)
+    assert sol.status == 0
+    Y = sol.sol(model.x_nodes)
+    n1 = grid.nx_nodes
+    for i, f in enumerate((0, 2, 4)):
+        fe = q[i * n1 : (i + 1) * n1]
+        np.testing.assert_allclose(fe, Y[f], rtol=0, atol=1e-8 * np.abs(Y[f]).max())
+
+
+# --------------------------------------------------------------------------- time integration
+def test_modal_stepper_equals_newmark_with_sparse_lu():
+    """The per-block modal trapezoidal step is the Newmark average-acceleration step."""
+    params = PAPER.replace(theta=0.2, xi=0.5)
+    grid = PlateGrid(nx=3, x_order=2, ny_per_station=2, stations=5)
+    model = PlateModel(params, grid, damping=0.01)
+    ref = assemble_reference(params, grid, damping=0.01)
+    fields = model.paper_initial_fields()
+    q0, v0 = nodal_vectors(model, fields)
+    y = model.y_nodes
+    U1, U2, U3 = np.array([0.0, 0.3, -0.2, 0.1, 0.0]), np.linspace(0.1, -0.1, 5), np.full(5, 0.05)
+    # independent piecewise-linear interpolation of the station values
+    u_nodal = np.concatenate([np.interp(y, model.stations, U) for U in (U1, U2, U3)])
+    q, v, _ = newmark_reference(ref, q0, v0, 1e-3, 300, u=u_nodal)
+    state = model.advance(model.initial_state(), 1e-3, 300, U1, U2, U3)
+    qm, vm = nodal_vectors(model, model.nodal_fields(state))
+    np.testing.assert_allclose(qm, q, rtol=0, atol=1e-10 * np.abs(q).max())
+    np.testing.assert_allclose(vm, v, rtol=0, atol=1e-9 * np.abs(v).max())
+    # 300 sub-steps of one 0.3 s communication step, in closed form, are the same
+    big = PlateModel(params, grid, damping=0.01, dt_max=1e-3).step(model.initial_state(), 0.3, U1, U2, U3)
+    np.testing.assert_allclose(big.z, state.z, rtol=0, atol=1e-12 * np.abs(state.z).max())
+
+
+@pytest.fixture(scope="module")
+def random_fields():
+    """A rough initial state that excites every block and every x mode."""
+    grid = PlateGrid(nx=3, x_order=4, ny_per_station=1, stations=37)
+    rng = np.random.default_rng(4)
+    shape = (grid.nx_nodes, grid.ny + 1)
+    return grid, {k: 1e-2 * rng.standard_normal(shape) for k in ("w", "alpha", "beta", "w_t", "alpha_t", "beta_t")}
+
+
+def test_energy_conserved_over_10_s(random_fields):
+    grid, fields = random_fields
+    model = PlateModel(CONSERVATIVE, grid, damping=0.0)
+    state = model.state_from_fields(**fields)
+    e0 = model.physical_energy(state)
+    drift = 0.0
+    for _ in range(10):
+        state = model.advance(state, 1e-3, 1000)  # 10 x 1000 steps of 1 ms, U = 0
+        drift = max(drift, abs(model.physical_energy(state) / e0 - 1.0))
+    assert state.t == pytest.approx(10.0, abs=1e-9)
+    assert drift < 1e-6  # measured about 1e-13
+    # Omega_a of Corollary 1 is a norm, not an invariant: it does vary
+    assert abs(model.energy(state) / model.energy(model.state_from_fields(**fields)) - 1.0) > 1e-3
+
+
+def test_stable_and_conservative_for_any_step(random_fields):
+    grid, fields = random_fields
+    model = PlateModel(CONSERVATIVE, grid, dt_max=10.0)  # no sub-steps: h up to 5 s
+    state = model.state_from_fields(**fields)
+    e0 = model.physical_energy(state)
+    for h in (0.05, 0.5, 5.0):
+        state = model.advance(state, h, 10)
+        assert model.physical_energy(state) == pytest.approx(e0, rel=1e-10)
+    unstable = PlateModel(PAPER, grid, dt_max=10.0)
+    ha = 5.0 * unstable.spectral_abscissa  # trapezoid: |R| <= (1 + h a/2)/(1 - h a/2) for Re(lam) <= a
+    assert np.abs(unstable._step_factors(5.0)[0]).max() <= (1 + ha / 2) / (1 - ha / 2) + 1e-12
+
+
+def test_kelvin_voigt_damping_makes_energy_decay(random_fields):
+    grid, fields = random_fields
+    model = PlateModel(CONSERVATIVE, grid, damping=1e-3)
+    state = model.state_from_fields(**fields)
+    energies = [model.physical_energy(state)]
+    for _ in range(20):
+        state = model.advance(state, 1e-3, 100)
+        energies.append(model.physical_energy(state))
+    assert np.all(np.diff(energies) < 0.0)
+    assert energies[-1] < 0.5 * energies[0]  # the rough state's high modes are damped fast
+    assert max(lam.real.max() for lam in model.eigenvalues) < 0.0  # every mode damped
+    assert model.spectral_abscissa < 0.0
+
+
+# --------------------------------------------------------------------------- accuracy
+def test_reduced_block_model_equals_full_model():
+    grid = PlateGrid(nx=2, x_order=4, ny_per_station=1, stations=9)
+    full = PlateModel(PAPER, grid)
+    red = PlateModel(PAPER, grid, blocks=[0, 1, 2, 3])
+    a = full.free_edge_amplitudes(full.advance(full.initial_state(), 1e-3, 500))
+    b = red.free_edge_amplitudes(red.advance(red.initial_state(), 1e-3, 500))
+    np.testing.assert_allclose(b, a, rtol=0, atol=1e-14)
+    with pytest.raises(PlateInputError, match="reduced model"):
+        red.step(red.initial_state(), 1e-3, U1=np.ones(9))
+
+
+def test_default_grid_within_one_percent_of_twice_finer():
+    """Issue 4: free-edge modal amplitudes at t = 10, default grid vs twice finer in x and y."""
+    grid = PlateGrid()
+    a, b = edge_amplitudes_at_10(grid), edge_amplitudes_at_10(grid.refined(2))
+    assert family_distance(a, b) < 0.01  # measured 0.43 % (alpha family)
+
+
+def test_spanwise_refinement_is_second_order():
+    """Q1 in y: successive differences of the amplitudes fall by 4 per halving (observed order 2.0)."""
+    amps = [edge_amplitudes_at_10(PlateGrid(nx=2, x_order=4, ny_per_station=n)) for n in (1, 2, 4, 8)]
+    d = np.array([family_distance(amps[i], amps[i + 1]) for i in range(3)])
+    order = np.log2(d[:-1] / d[1:])
+    assert np.all((order > 1.8) & (order < 2.2)), order  # measured 1.93, 1.98
+
+
+# --------------------------------------------------------------------------- outputs
+def test_edge_outputs_and_free_edge_conditions():
+    grid = PlateGrid(nx=4, x_order=2, ny_per_station=1, stations=37)
+    model = PlateModel(PAPER, grid)
+    x, y, L, n = model.x_nodes, model.y_nodes, PAPER.L, 3
+    f = 1.0 + 0.5 * x**2
+    fields = {"w": np.outer(f, np.sin(np.pi * y / L)), "alpha": np.outer(f, np.sin(n * np.pi * y / L)),
+              "beta": np.outer(f, np.cos(2 * np.pi * y / L)), "beta_t": np.outer(x, np.ones_like(y))}
+    state = model.state_from_fields(**fields)
+    out = model.edge_outputs(state)
+    ys = model.stations
+    np.testing.assert_allclose(out.w, np.sin(np.pi * ys / L), atol=1e-13)
+    np.testing.assert_allclose(out.alpha, np.sin(n * np.pi * ys / L), atol=1e-13)
+    np.testing.assert_array_equal(out.w_x, out.alpha)
+    np.testing.assert_array_equal(out.alpha_x, np.zeros_like(ys))
+    np.testing.assert_allclose(out.beta, np.cos(2 * np.pi * ys / L), atol=1e-13)
+    np.testing.assert_allclose(out.beta_t, 0.0, atol=1e-13)
+    # beta_x = -alpha_y, with alpha_y from the L2 projection: O(h^4) for a smooth trace
+    np.testing.assert_allclose(out.beta_x, -(n * np.pi / L) * np.cos(n * np.pi * ys / L), rtol=0, atol=1e-4)
+    nf = model.nodal_fields(state)
+    w_f, a_f, b_f = model.field_outputs(state, np.array([0.0, 0.5, 1.0]))
+    for i, xi in enumerate((0.0, 0.5, 1.0)):
+        ix = int(np.argmin(np.abs(x - xi)))
+        np.testing.assert_allclose(b_f[i], nf.beta[ix, model.station_nodes], atol=1e-13)
+        np.testing.assert_allclose(w_f[i], nf.w[ix, model.station_nodes], atol=1e-13)
+
+
+def test_projection_recovers_the_paper_modes():
+    grid = PlateGrid(nx=4, x_order=4, ny_per_station=1, stations=37)
+    model = PlateModel(PAPER, grid)
+    amps = model.project_modes(model.initial_state(ic_scale=2.0), n_max=4)
+    prof = paper_modal_initial_state(PAPER, 1, model.x_nodes, scale=2.0)
+    for i, n in enumerate(amps.n_sine):
+        expect = prof.w if n <= 3 else 0.0 * prof.w
+        np.testing.assert_allclose(amps.w[i], expect, atol=1e-14)
+        np.testing.assert_allclose(amps.w_t[i], prof.w_t if n <= 3 else 0.0, atol=1e-14)
+        np.testing.assert_allclose(amps.alpha[i], prof.alpha if n <= 3 else 0.0, atol=1e-14)
+    for i, n in enumerate(amps.n_cos):
+        np.testing.assert_allclose(amps.beta[i], prof.beta if n <= 3 else 0.0, atol=1e-14)
+    exact = model.project_modes(model.initial_state(), n_max=3, quadrature="exact")
+    theta = np.pi * np.arange(1, 4) / grid.ny  # sinc^2 factor of the piecewise-linear interpolant
+    factor = (np.sin(theta / 2) / (theta / 2)) ** 2
+    np.testing.assert_allclose(exact.w[:, 0], factor * prof.w[0] / 2.0, rtol=1e-10)
+
+
+# --------------------------------------------------------------------------- initial state
+def test_modal_initial_profiles_invert_the_riemann_transform():
+    x = np.linspace(0.0, 1.0, 2001)
+    p = PAPER.replace(theta=0.3, xi=0.5)  # c1bar != c2bar, visible weights
+    values = ModalInitialValues()
+    prof = paper_modal_initial_state(p, 2, x, values)
+    se = math.sqrt(p.eps)
+    k1, k2 = np.exp(se * p.c1bar * x), np.exp(se * p.c2bar * x)
+    target = 0.01 * np.sin(np.pi * x)
+    np.testing.assert_allclose(k1 * (prof.w_x + se * prof.w_t), target, atol=1e-15)
+    np.testing.assert_allclose(k2 * (prof.w_x - se * prof.w_t), target, atol=1e-15)
+    for f, mu in (("alpha", p.mu1), ("beta", p.mu2)):
+        fx, ft = getattr(prof, f + "_x"), getattr(prof, f + "_t")
+        np.testing.assert_allclose(fx + math.sqrt(mu) * ft, target, atol=1e-15)
+        np.testing.assert_allclose(fx - math.sqrt(mu) * ft, target, atol=1e-15)
+    assert (prof.w[0], prof.alpha[0], prof.beta[0]) == (values.x1, values.x2, values.x3)
+    for f in ("w", "alpha", "beta"):  # closed-form integrals against the trapezoid rule
+        g, gx = getattr(prof, f), getattr(prof, f + "_x")
+        cum = np.concatenate([[0.0], np.cumsum(0.5 * (gx[1:] + gx[:-1]) * np.diff(x))])
+        np.testing.assert_allclose(g - g[0], cum, atol=1e-9)
+    rest = paper_modal_initial_state(p, 0, x, scale=0.0)
+    assert not np.any(rest.w) and not np.any(rest.beta_x)
+
+
+def test_initial_state_scaling_and_validation():
+    model = PlateModel(PAPER, PlateGrid(nx=2, x_order=2, ny_per_station=1, stations=5))
+    assert model.energy(model.initial_state(ic_scale=0.0)) == 0.0
+    e1, e3 = model.energy(model.initial_state(1.0)), model.energy(model.initial_state(3.0))
+    assert e3 == pytest.approx(9.0 * e1, rel=1e-12)
+    with pytest.raises(ParameterError, match="ic_scale"):
+        model.initial_state(float("nan"))
+    with pytest.raises(ParameterError, match="mode"):
+        paper_modal_initial_state(PAPER, -1, np.zeros(2))
+    with pytest.raises(ParameterError, match="nx"):
+        PlateGrid(nx=0)
+    with pytest.raises(ParameterError, match="damping"):
+        PlateModel(PAPER, PlateGrid(nx=2, stations=5), damping=-1.0)
+
+
+# --------------------------------------------------------------------------- bad input, blow-up
+def test_non_finite_input_is_refused_before_the_state_changes():
+    model = PlateModel(PAPER, PlateGrid(nx=2, x_order=2, ny_per_station=1, stations=5))
+    state = model.initial_state()
+    z0 = state.z.copy()
+    U = np.zeros(5)
+    U[2] = np.nan
+    with pytest.raises(PlateInputError, match=r"U2\[3\]"):
+        model.step(state, 1e-3, U1=np.zeros(5), U2=U)
+    with pytest.raises(PlateInputError, match="dt"):
+        model.step(state, float("inf"))
+    np.testing.assert_array_equal(state.z, z0)
+    assert state.t == 0.0
+
+
+def test_blow_up_is_reported_not_passed_on():
+    model = PlateModel(PAPER, PlateGrid(nx=2, x_order=2, ny_per_station=1, stations=5))
+    state = model.initial_state()
+    with pytest.raises(PlateBlowUpError, match="blew up"):
+        model.step(state, 1e-3, U1=np.full(5, 1e300))  # finite input, overflowing state
+    tight = PlateModel(PAPER, model.grid, blowup_limit=1e-3)
+    with pytest.raises(PlateBlowUpError, match="limit"):
+        tight.step(tight.initial_state(), 1e-3)
