@@ -1,0 +1,280 @@
+"""The PlateController FMU from the outside: contract, equivalence, state, bad input (issue 5)."""
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from fmpy.validation import validate_fmu
+
+from fmu_controller.controller import MEASUREMENTS, ControllerSettings, PlateControllerCore
+from fmu_controller.modal_sim import RiemannPlant, paper_initial_state
+from fmu_controller.projection import StationTransform
+from fmu_controller.riemann import RiemannModel
+from fmu_plate import PlateParameters
+
+NS = 37
+# a cheap design so that cold kernel caches stay fast in CI
+FAST = {"N": 2, "observer_nx": 20, "kernel_dx": 0.04}
+
+
+@pytest.fixture(scope="module")
+def ctrl(fmus):
+    path = fmus["PlateController"]
+    md = read_model_description(str(path))
+    return path, md, extract(str(path))
+
+
+class Instance:
+    """A PlateController instance through fmpy, with value references by family."""
+
+    def __init__(self, ctrl, name: str, start: dict | None = None):
+        path, md, unzipped = ctrl
+        self.md = md
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.types = {v.name: v.type for v in md.modelVariables}
+        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier="PlateController",
+                               instanceName=name)
+        self.slave.instantiate(loggingOn=True)
+        self.slave.setupExperiment(startTime=0.0)
+        for k, v in (start or {}).items():
+            {"Real": self.slave.setReal, "Integer": self.slave.setInteger,
+             "Boolean": self.slave.setBoolean}[self.types[k]]([self.vr[k]], [v])
+        self.slave.enterInitializationMode()
+        self.slave.exitInitializationMode()
+        self.vin = [self.vr[f"{m}[{j + 1}]"] for m in MEASUREMENTS for j in range(NS)]
+        self.vout = [self.vr[f"U{c}[{j + 1}]"] for c in (1, 2, 3) for j in range(NS)]
+        self.t = 0.0
+
+    def set(self, meas: np.ndarray) -> None:
+        self.slave.setReal(self.vin, list(np.asarray(meas, float).ravel()))
+
+    def loads(self) -> np.ndarray:
+        return np.array(self.slave.getReal(self.vout)).reshape(3, NS)
+
+    def step(self, h: float = 1e-3) -> None:
+        self.slave.doStep(self.t, h)
+        self.t += h
+
+    def free(self) -> None:
+        self.slave.terminate()
+        self.slave.freeInstance()
+
+
+def _modal_measurements(steps: int, dt: float = 1e-3) -> list[np.ndarray]:
+    """Station values of the modal plant's free-edge data (open loop, paper's initial state)."""
+    p = PlateParameters()
+    tr = StationTransform(NS, p.L, 3)
+    plants = [RiemannPlant(RiemannModel(p, n), nx=60, input="physical") for n in range(4)]
+    states = [paper_initial_state(pl.model, 60) for pl in plants]
+    out = []
+    for _ in range(steps + 1):
+        vals = np.zeros((9, 4))
+        for n, (pl, s) in enumerate(zip(plants, states)):
+            f = pl.to_fields(s, np.zeros(3))
+            vals[:, n] = [getattr(f, m)[0] for m in MEASUREMENTS]
+        vals[:6, 0] = 0.0  # w, alpha have no n = 0 part in the plate
+        out.append(np.vstack([tr.synthesize_sine(vals[:6]), tr.synthesize_cosine(vals[6:])]))
+        states = [pl.step(s, np.zeros(3), dt) for pl, s in zip(plants, states)]
+    return out
+
+
+def test_validate_fmu_reports_no_problem(fmus):
+    assert validate_fmu(str(fmus["PlateController"])) == []
+
+
+def test_interface_matches_the_plant_by_name(ctrl, fmus):
+    _, md, _ = ctrl
+    plant = read_model_description(str(fmus["ElasticPlate"]))
+    c_in = {v.name for v in md.modelVariables if v.causality == "input"}
+    c_out = {v.name for v in md.modelVariables if v.causality == "output"}
+    p_in = {v.name for v in plant.modelVariables if v.causality == "input"}
+    p_out = {v.name for v in plant.modelVariables if v.causality == "output"}
+    assert c_in == {f"{m}[{j}]" for m in MEASUREMENTS for j in range(1, NS + 1)}
+    assert c_in <= p_out and p_in <= c_out
+    assert {f"U{c}[{j}]" for c in (1, 2, 3) for j in range(1, NS + 1)} == p_in
+    params = {v.name: v for v in md.modelVariables if v.causality == "parameter"}
+    for name in ("eps", "mu1", "mu2", "a", "theta", "xi", "L", "N", "delta1", "delta2", "delta3",
+                 "l1", "l2", "l3", "control_enabled"):
+        assert name in params and params[name].description
+    assert int(params["N"].start) == 3 and float(params["delta1"].start) == 5.0 and float(params["l3"].start) == 5.0
+    assert params["control_enabled"].type == "Boolean"
+    for v in md.modelVariables:
+        assert v.causality and v.variability and v.description, v.name
+
+
+def test_fmu_equals_the_in_process_controller(ctrl):
+    """Fed the modal plant's station values step by step, the FMU reproduces the core to 1e-9."""
+    samples = _modal_measurements(150)
+    start = {**FAST, "delta1": 2.0, "delta2": 2.0, "delta3": 2.0, "l1": 20.0, "l2": 20.0, "l3": 20.0}
+    fmu = Instance(ctrl, "equiv", start)
+    core = PlateControllerCore(ControllerSettings(N=2, observer_nx=20, kernel_dx=0.04, delta=(2, 2, 2),
+                                                  l=(20, 20, 20)), dt=1e-3)
+    try:
+        fmu.set(samples[0])
+        ref = core.start(samples[0])
+        np.testing.assert_allclose(fmu.loads(), ref, rtol=0, atol=1e-9)
+        scale = 0.0
+        for m in samples[1:]:
+            fmu.set(m)
+            fmu.step()
+            ref = core.step(m)
+            np.testing.assert_allclose(fmu.loads(), ref, rtol=0, atol=1e-9)
+            scale = max(scale, np.abs(ref).max())
+        assert scale > 1e-4  # the comparison is not between zeros
+    finally:
+        fmu.free()
+
+
+def test_zero_measurements_give_zero_outputs(ctrl):
+    fmu = Instance(ctrl, "zero", FAST)
+    try:
+        fmu.set(np.zeros((9, NS)))
+        assert np.all(fmu.loads() == 0.0)
+        for _ in range(10):
+            fmu.step()
+            assert np.all(fmu.loads() == 0.0)
+    finally:
+        fmu.free()
+
+
+def test_state_rollback_is_exact(ctrl):
+    samples = _modal_measurements(40)
+    fmu = Instance(ctrl, "state", FAST)
+    try:
+        fmu.set(samples[0])
+        fmu.loads()
+        for m in samples[1:10]:
+            fmu.set(m)
+            fmu.step()
+        state = fmu.slave.getFMUstate()
+        blob = fmu.slave.serializeFMUstate(state)
+        t_saved = fmu.t
+
+        def run():
+            out = []
+            for m in samples[10:]:
+                fmu.set(m)
+                fmu.step()
+                out.append(fmu.loads())
+            return np.array(out)
+
+        first = run()
+        fmu.slave.setFMUstate(state)
+        fmu.t = t_saved
+        again = run()
+        assert np.array_equal(first, again)
+        fmu.slave.setFMUstate(fmu.slave.deSerializeFMUstate(blob))
+        fmu.t = t_saved
+        assert np.array_equal(first, run())
+        fmu.slave.freeFMUstate(state)
+    finally:
+        fmu.free()
+
+
+def test_two_instances_with_different_deltas(ctrl):
+    """Each instance equals its own in-process core (no shared module state, pythonfmu issue 228)."""
+    samples = _modal_measurements(30)
+    a = Instance(ctrl, "a", {**FAST, "delta1": 1.0, "delta2": 1.0, "delta3": 1.0})
+    b = Instance(ctrl, "b", {**FAST, "delta1": 4.0, "delta2": 4.0, "delta3": 4.0})
+    ca = PlateControllerCore(ControllerSettings(N=2, observer_nx=20, kernel_dx=0.04, delta=(1, 1, 1)), 1e-3)
+    cb = PlateControllerCore(ControllerSettings(N=2, observer_nx=20, kernel_dx=0.04, delta=(4, 4, 4)), 1e-3)
+    try:
+        for inst in (a, b):
+            inst.set(samples[0])
+            inst.loads()  # the first sample is the one the outputs were first evaluated at
+        ra, rb = ca.start(samples[0]), cb.start(samples[0])
+        for m in samples[1:]:
+            for inst in (a, b):
+                inst.set(m)
+                inst.step()
+            ra, rb = ca.step(m), cb.step(m)
+        np.testing.assert_allclose(a.loads(), ra, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(b.loads(), rb, rtol=0, atol=1e-9)
+        assert np.abs(a.loads() - b.loads()).max() > 1e-3 * np.abs(b.loads()).max()
+    finally:
+        a.free()
+        b.free()
+
+
+def test_nan_measurement_fails_the_step_with_a_logged_message(ctrl):
+    messages = []
+    fmu = Instance(ctrl, "nan", FAST)
+    try:
+        fmu.set(np.zeros((9, NS)))
+        fmu.loads()
+        bad = np.zeros((9, NS))
+        bad[1, 4] = np.nan
+        fmu.set(bad)
+        with pytest.raises(Exception) as err:
+            fmu.slave.doStep(0.0, 1e-3)
+        messages.append(str(err.value))
+        assert "fmi2Discard" in messages[0] or "fmi2Error" in messages[0] or "status" in messages[0].lower()
+    finally:
+        fmu.free()
+
+
+_BAD_CHILD = textwrap.dedent("""
+    import sys
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    path, name, value = sys.argv[1], sys.argv[2], float(sys.argv[3])
+    md = read_model_description(path)
+    vr = {v.name: v for v in md.modelVariables}
+    log = []
+    def logger(env, inst, status, cat, msg):
+        log.append(msg.decode() if isinstance(msg, bytes) else str(msg))
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier="PlateController",
+                  instanceName="bad", fmiCallLogger=None)
+    s.instantiate(loggingOn=True)
+    s.setupExperiment(startTime=0.0)
+    v = vr[name]
+    if v.type == "Integer":
+        s.setInteger([v.valueReference], [int(value)])
+    else:
+        s.setReal([v.valueReference], [value])
+    s.enterInitializationMode()
+    try:
+        s.exitInitializationMode()
+    except Exception as exc:
+        print("FAILED", exc)
+        sys.exit(0)
+    print("INITIALIZED")
+""")
+
+
+@pytest.mark.parametrize("name, value, needle", [
+    ("delta2", 0.0, "delta2 = 0.0 must be > 0"),
+    ("l1", -1.0, "L1"),
+    ("N", -1, "N = -1"),
+    ("mu1", 9.0, "ordering"),
+])
+def test_bad_parameter_fails_initialization_naming_it(ctrl, name, value, needle):
+    # pythonfmu turns the exception into fmi2Fatal and a later freeInstance crashes, so run it apart
+    path = ctrl[0]
+    proc = subprocess.run([sys.executable, "-c", _BAD_CHILD, str(path), name, str(value)],
+                          capture_output=True, text=True, timeout=300)
+    assert "FAILED" in proc.stdout, proc.stdout + proc.stderr
+    assert needle in proc.stdout + proc.stderr, proc.stdout + proc.stderr
+
+
+def test_runs_in_a_fresh_process_from_a_folder_with_only_the_fmu(ctrl, tmp_path):
+    import shutil
+
+    path = ctrl[0]
+    work = tmp_path / "only_fmu"
+    work.mkdir()
+    shutil.copy(path, work / "PlateController.fmu")
+    script = ("from fmpy import simulate_fmu\n"
+              "r = simulate_fmu('PlateController.fmu', stop_time=0.01, output_interval=0.001,"
+              " start_values={'N': 1, 'observer_nx': 16, 'kernel_dx': 0.05}, output=['U1[5]', 'energy_hat'])\n"
+              "print('ROWS', len(r), float(abs(r['U1[5]']).max()))\n")
+    proc = subprocess.run([sys.executable, "-c", script], cwd=work, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "ROWS 11 0.0" in proc.stdout, proc.stdout
+    assert sorted(p.name for p in work.iterdir()) == ["PlateController.fmu"]
