@@ -42,6 +42,7 @@ def field_snapshots(res: CosimResult, field: str, L: float, times: Sequence[floa
         ax.axvline(1.0, color="red", lw=3)
         ax.set_title(f"t = {res.time[k]:.2f} s")
         ax.set_xlabel("x")
+        ax.set_xticks([0.0, 0.5, 1.0])
     np.atleast_1d(axes)[0].set_ylabel("y")
     fig.colorbar(m, ax=axes, shrink=0.8, label=f"${FIELD_LABELS[field]}$")
     fig.suptitle(title)

@@ -4,7 +4,8 @@
 ``dist/PlateController.fmu`` (if they are not up to date), runs
 
 * the open loop: ``control_enabled = false`` (the observer runs, the loads are zero), and
-* the closed loop: the paper's parameters, ``delta = 5``, observer gains ``5``,
+* the closed loop: the paper's parameters, ``delta = 5``, observer gains ``5``, and
+* the same closed loop on a plate with a little Kelvin-Voigt damping (``1e-3``),
 
 for 10 s at a 1 ms communication step with :mod:`cosim.master`, and writes the
 paper's figures (PNG) and the recorded results (``.npz``) to ``results/paper/``.
@@ -14,7 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
@@ -47,32 +48,29 @@ class ScenarioResult:
 
     Attributes
     ----------
-    open_loop, closed_loop : CosimResult
-        The recorded runs.
-    closed_fit : DecayFit
-        Energy decay of the closed loop, fitted after ``3.5 sqrt(eps)``.
+    runs : dict of CosimResult
+        ``"open_loop"`` (control off), ``"closed_loop"`` (the paper's undamped
+        plate) and ``"closed_loop_damped"`` (Kelvin-Voigt damping in the plant).
+    fits : dict of DecayFit
+        Energy decay of the closed loops, fitted after ``3.5 sqrt(eps)``.
     designed_rate : float
         The energy rate the design promises (:func:`designed_energy_rate`).
-    open_growth : float
-        Open-loop energy ratio ``E(stop)/E(0)``.
     figures : dict
         Figure name to PNG path.
     """
 
-    open_loop: CosimResult
-    closed_loop: CosimResult
-    closed_fit: DecayFit
+    runs: dict[str, CosimResult]
+    fits: dict[str, DecayFit]
     designed_rate: float
-    open_growth: float
     figures: dict[str, Path] = field(default_factory=dict)
 
     def summary(self) -> dict:
+        ratio = {n: float(r["energy"][-1] / r["energy"][0]) for n, r in self.runs.items()}
         return {
-            "closed_loop_energy_rate": self.closed_fit.rate,
-            "fit_window": [self.closed_fit.t_start, self.closed_fit.t_end],
+            "energy_ratio_end_over_start": ratio,
+            "fitted_energy_rate": {n: f.rate for n, f in self.fits.items()},
+            "fit_windows": {n: [f.t_start, f.t_end] for n, f in self.fits.items()},
             "designed_energy_rate": self.designed_rate,
-            "closed_energy_ratio": float(self.closed_loop["energy"][-1] / self.closed_loop["energy"][0]),
-            "open_energy_ratio": self.open_growth,
             "figures": {k: str(v) for k, v in self.figures.items()},
         }
 
@@ -105,6 +103,7 @@ def run_paper_scenario(
     step: float = 1e-3,
     delta: Sequence[float] = (5.0, 5.0, 5.0),
     l: Sequence[float] = (5.0, 5.0, 5.0),
+    damping: float = 1e-3,
     show_plot: bool = False,
     progress: bool | None = None,
 ) -> ScenarioResult:
@@ -121,6 +120,9 @@ def run_paper_scenario(
         Final time and communication step [s].
     delta, l : sequence of 3 floats
         Target decay rates and observer gains (the paper: 5 and 5).
+    damping : float
+        Kelvin-Voigt damping of the plant in the third run (the paper's plate
+        has none; without it the loop does not converge, see the README).
     show_plot : bool
         Also open the figures in a window (needs a display).
     progress : bool, optional
@@ -132,39 +134,46 @@ def run_paper_scenario(
     out.mkdir(parents=True, exist_ok=True)
     fmus = build_fmus.build(fmu_dir)
     params = PlateParameters()
-    open_loop = run_loop(fmus, delta, l, control_enabled=False, stop=stop, step=step, progress=progress)
-    closed = run_loop(fmus, delta, l, control_enabled=True, stop=stop, step=step, progress=progress)
-    open_loop.save(out / "open_loop.npz")
-    closed.save(out / "closed_loop.npz")
-
+    runs = {
+        "open_loop": run_loop(fmus, delta, l, control_enabled=False, stop=stop, step=step, progress=progress),
+        "closed_loop": run_loop(fmus, delta, l, stop=stop, step=step, progress=progress),
+        "closed_loop_damped": run_loop(fmus, delta, l, stop=stop, step=step, progress=progress,
+                                       plant={"damping": damping}),
+    }
+    for name, res in runs.items():
+        res.save(out / f"{name}.npz")
+    closed = runs["closed_loop_damped"]
     t_fit = 3.5 * math.sqrt(params.eps)
-    E = closed["energy"]
-    fit = fit_decay_rate(closed.time, E, t_start=t_fit, floor=E[0] * 1e-13)
+    fits = {name: fit_decay_rate(res.time, res["energy"], t_start=t_fit, floor=res["energy"][0] * 1e-13)
+            for name, res in runs.items() if name != "open_loop"}
     designed = designed_energy_rate(params, delta, l)
     L = params.L
     snap = [0.0, 0.5, 1.0, 2.0, 4.0, stop]
     figs: dict[str, Path] = {}
     figs["open_loop"] = figures.edge_map(
-        open_loop, ["w", "alpha", "beta"], [r"$w(t,0,y)$", r"$\alpha(t,0,y)$", r"$\beta(t,0,y)$"], L,
+        runs["open_loop"], ["w", "alpha", "beta"], [r"$w(t,0,y)$", r"$\alpha(t,0,y)$", r"$\beta(t,0,y)$"], L,
         "Open loop (U = 0): free-edge response", out / "open_loop.png", symlog=False)
+    tag = f"damping {damping:g}"
     for name in ("w", "alpha", "beta"):
         figs[f"closed_{name}"] = figures.field_snapshots(
             closed, name, L, snap,
-            f"${figures.FIELD_LABELS[name]}(t,x,y)$ under output feedback (red: actuated edge x = 1)",
+            f"${figures.FIELD_LABELS[name]}(t,x,y)$ under output feedback ({tag}; red: actuated edge x = 1)",
             out / f"closed_{name}.png")
     figs["observer_errors"] = figures.observer_errors(
-        closed, L, out / "observer_errors.png", "Observer errors (closed loop): plant field minus estimate")
+        closed, L, out / "observer_errors.png", f"Observer errors ({tag}): plant field minus estimate")
     figs["controls"] = figures.controls(closed, L, out / "controls.png",
-                                        "Output-feedback boundary loads at x = 1")
+                                        f"Output-feedback boundary loads at x = 1 ({tag})")
+    labels = {"open_loop": "open loop", "closed_loop": "closed loop, undamped plate (the paper's)",
+              "closed_loop_damped": f"closed loop, {tag}"}
+    E0 = {n: float(np.interp(fits[n].t_start, r.time, r["energy"])) for n, r in runs.items() if n in fits}
     figs["energy"] = figures.energy(
-        [("open loop", open_loop.time, open_loop["energy"]), ("closed loop", closed.time, E)],
-        [("closed loop", fit, float(np.interp(fit.t_start, closed.time, E)))],
-        [("closed loop", designed, fit.t_start, float(np.interp(fit.t_start, closed.time, E)))],
+        [(labels[n], r.time, r["energy"]) for n, r in runs.items()],
+        [(labels[n], fits[n], E0[n]) for n in fits],
+        [("design", designed, fits["closed_loop_damped"].t_start, E0["closed_loop_damped"])],
         out / "energy.png", f"Energy, delta = {tuple(delta)}, observer gains = {tuple(l)}")
-    res = ScenarioResult(open_loop=open_loop, closed_loop=closed, closed_fit=fit, designed_rate=designed,
-                         open_growth=float(open_loop["energy"][-1] / open_loop["energy"][0]), figures=figs)
+    res = ScenarioResult(runs=runs, fits=fits, designed_rate=designed, figures=figs)
     (out / "summary.json").write_text(json.dumps(
-        {**res.summary(), "closed_fit": asdict(fit), "delta": list(delta), "l": list(l)}, indent=1))
+        {**res.summary(), "delta": list(delta), "l": list(l), "damping": damping}, indent=1))
     if show_plot:  # pragma: no cover - interactive
         import matplotlib.pyplot as plt
         import matplotlib.image as mpimg
@@ -185,9 +194,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--step", type=float, default=1e-3)
     ap.add_argument("--delta", type=float, nargs=3, default=(5.0, 5.0, 5.0))
     ap.add_argument("--gains", type=float, nargs=3, default=(5.0, 5.0, 5.0), help="observer gains l1 l2 l3")
+    ap.add_argument("--damping", type=float, default=1e-3, help="plant damping of the damped closed loop")
     ap.add_argument("--show", action="store_true", help="show the figures")
     a = ap.parse_args(argv)
-    res = run_paper_scenario(a.out, a.fmu_dir, a.stop, a.step, a.delta, a.gains, show_plot=a.show)
+    res = run_paper_scenario(a.out, a.fmu_dir, a.stop, a.step, a.delta, a.gains, damping=a.damping,
+                             show_plot=a.show)
     print(json.dumps(res.summary(), indent=1))
     return 0
 

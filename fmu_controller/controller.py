@@ -152,10 +152,15 @@ class PlateControllerCore:
         P[:, 3, 0], P[:, 4, 3], P[:, 5, 6] = S, S, C   # X = (w, alpha, beta)(0)
         self._meas_map = P.reshape(M * 6, 9 * ns)
         Q = np.zeros((3, ns, M, 3))
+        # The plant interpolates the loads linearly between stations: that turns a sampled
+        # mode n into the mode times sinc^2(k h/2) (h the station spacing) plus aliases far
+        # above N. Dividing by the factor makes the applied modal load the designed one;
+        # uncompensated, the 0.1-0.6 % gain error leaves an imperfect cancellation at x = 1.
+        g = np.sinc(np.arange(M) / (2.0 * (ns - 1))) ** 2   # np.sinc(z) = sin(pi z)/(pi z)
         # sin(0) = 0: the n = 0 parts of U1, U2 vanish at every station (eq:hatU1 sums from n = 1)
-        Q[0, :, :, 0] = tr.sin_synthesis
-        Q[1, :, :, 1] = tr.sin_synthesis
-        Q[2, :, :, 2] = tr.cos_synthesis
+        Q[0, :, :, 0] = tr.sin_synthesis / g
+        Q[1, :, :, 1] = tr.sin_synthesis / g
+        Q[2, :, :, 2] = tr.cos_synthesis / g
         self._load_map = Q.reshape(3 * ns, M * 3)
 
     # ------------------------------------------------------------------ state

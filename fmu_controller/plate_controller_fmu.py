@@ -70,7 +70,7 @@ class PlateController(Fmi2Slave):
         self.delta1 = self.delta2 = self.delta3 = 5.0
         self.l1 = self.l2 = self.l3 = 5.0
         self.control_enabled = True
-        self.observer_nx = 25
+        self.observer_nx = 50
         self.kernel_dx = 0.01
         self.core: PlateControllerCore | None = None
         self._meas = np.zeros((9, NS))
