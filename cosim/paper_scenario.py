@@ -143,7 +143,9 @@ def run_paper_scenario(
     for name, res in runs.items():
         res.save(out / f"{name}.npz")
     closed = runs["closed_loop_damped"]
-    t_fit = 3.5 * math.sqrt(params.eps)
+    # after 3.5 sqrt(eps) the observer has converged and the target state vanished (NOTES 5);
+    # a shorter run (a smoke test) fits its second half
+    t_fit = min(3.5 * math.sqrt(params.eps), stop / 2)
     fits = {name: fit_decay_rate(res.time, res["energy"], t_start=t_fit, floor=res["energy"][0] * 1e-13)
             for name, res in runs.items() if name != "open_loop"}
     designed = designed_energy_rate(params, delta, l)

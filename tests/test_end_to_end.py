@@ -1,0 +1,69 @@
+"""The closed loop through both FMUs with the fmpy master (issue 6)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cosim.analysis import fit_decay_rate
+from cosim.paper_scenario import run_loop, run_paper_scenario
+
+T_FIT = 3.5 * math.sqrt(3.0)
+GAINS = dict(delta=(2.0, 2.0, 2.0), l=(20.0, 20.0, 20.0))
+
+
+@pytest.fixture(scope="module")
+def damped(fmus):
+    # A little Kelvin-Voigt damping (1e-3): without it the loop stalls (see README, "Where the
+    # results differ from the paper").
+    return run_loop(fmus, **GAINS, stop=10.0, record_every=20, plant={"damping": 1e-3})
+
+
+@pytest.mark.slow
+def test_closed_loop_energy_falls_by_1e4_in_10_s(damped):
+    E = damped["energy"]
+    assert damped.time[-1] == pytest.approx(10.0, abs=1e-9)
+    assert np.all(np.isfinite(E))
+    assert E[-1] <= 1e-4 * E[0], f"E(10)/E(0) = {E[-1] / E[0]:.3g}"
+
+
+@pytest.mark.slow
+def test_closed_loop_rate_is_at_least_half_the_design(damped):
+    """What the loop does achieve: the rate is the plate's, limited above ~30 rad/s (README)."""
+    fit = fit_decay_rate(damped.time, damped["energy"], t_start=T_FIT)
+    assert fit.efolds > 2.0
+    assert fit.rate >= 1.5, fit
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "the energy decays at about 2/s, not 2 x delta = 4/s: the observer cannot cancel the boundary "
+    "reflection of content above ~30 rad/s that it does not resolve; there the plate's own damping "
+    "sets the rate (README, 'Where the results differ from the paper')"))
+def test_closed_loop_rate_is_twice_delta(damped):
+    fit = fit_decay_rate(damped.time, damped["energy"], t_start=T_FIT)
+    assert fit.rate == pytest.approx(4.0, rel=0.15)
+
+
+@pytest.mark.slow
+def test_open_loop_with_estimation_grows(fmus):
+    res = run_loop(fmus, **GAINS, control_enabled=False, stop=10.0, record_every=100)
+    E = res["energy"]
+    assert E[-1] > E[0]
+    assert np.all(res.group("U1") == 0.0) and np.all(res.group("U3") == 0.0)
+    assert np.max(np.abs(res.group("w_hat"))) > 0.0  # the observer runs
+
+
+def test_paper_scenario_writes_its_figures(fmus, tmp_path):
+    fmu_dir = fmus["ElasticPlate"].parent
+    res = run_paper_scenario(out_dir=tmp_path, fmu_dir=fmu_dir, stop=0.5, show_plot=False)
+    assert set(res.runs) == {"open_loop", "closed_loop", "closed_loop_damped"}
+    for name in ("open_loop", "closed_w", "closed_alpha", "closed_beta", "observer_errors", "controls",
+                 "energy"):
+        p = res.figures[name]
+        assert p.exists() and p.stat().st_size > 10_000, name
+    assert (tmp_path / "summary.json").exists() and (tmp_path / "closed_loop.npz").exists()
+    assert res.designed_rate == pytest.approx(2 * 5 / math.sqrt(3.0), rel=1e-12)
+    assert np.all(res.runs["open_loop"].group("U2") == 0.0)
+    assert np.max(np.abs(res.runs["closed_loop"].group("U2"))) > 0.0
