@@ -49,10 +49,7 @@ is split there. The gains and the L2 residual converge at second order
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import math
-import os
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -60,6 +57,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fmu_controller.cache import cache_key, cached_arrays, default_cache_dir
 from fmu_controller.riemann import RiemannModel
 from fmu_plate.parameters import ParameterError, PlateParameters, check_mode
 
@@ -969,48 +967,31 @@ def solve_kernels(params: PlateParameters, n: int, design: StateFeedbackDesign |
 
 
 # --------------------------------------------------------------------------- gain cache
-def default_cache_dir() -> Path:
-    """``$FMU_CONTROLLER_CACHE`` or ``~/.cache/fmu_controller/kernels``."""
-    env = os.environ.get("FMU_CONTROLLER_CACHE")
-    return Path(env) if env else Path.home() / ".cache" / "fmu_controller" / "kernels"
-
-
 def _cache_key(params: PlateParameters, n: int, design: StateFeedbackDesign, N: int) -> str:
-    payload = json.dumps({"params": params.as_dict(), "n": n, "delta": list(design.delta), "N": N,
-                          "solver": SOLVER_VERSION}, sort_keys=True)
-    return hashlib.sha256(payload.encode()).hexdigest()[:32]
+    return cache_key({"params": params.as_dict(), "n": n, "delta": list(design.delta), "N": N,
+                      "solver": SOLVER_VERSION})
 
 
 def feedback_gains(params: PlateParameters, n: int, design: StateFeedbackDesign | None = None,
                    dx: float = 0.01, cache_dir: str | Path | None = None, use_cache: bool = True) -> FeedbackGains:
     """Gains ``K(1,.)``, ``L(1,.)``, ``Phi(1)`` of mode ``n``, from the disk cache when possible.
 
-    The cache file is ``<cache_dir>/gains-<key>.npz`` where the key hashes every
-    input the gains depend on (all plate parameters, ``n``, ``delta``, the grid
-    and :data:`SOLVER_VERSION`). A missing or unreadable file is recomputed.
+    The cache file is ``<cache_dir>/gains-<key>.npz`` (:mod:`fmu_controller.cache`)
+    where the key hashes every input the gains depend on (all plate parameters,
+    ``n``, ``delta``, the grid and :data:`SOLVER_VERSION`). A missing or
+    unreadable file is recomputed.
     """
     design = StateFeedbackDesign() if design is None else design
     n, N = _validate(params, n, design, dx)
-    path = None
-    if use_cache:
-        cdir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-        path = cdir / f"gains-{_cache_key(params, n, design, N)}.npz"
-        if path.exists():
-            try:
-                with np.load(path, allow_pickle=False) as z:
-                    jumps = tuple(Jump(int(a), int(b), float(s), float(v)) for a, b, s, v in z["jumps"])
-                    return FeedbackGains(params=params, n=n, design=design, y=z["y"], Kc=z["Kc"], L=z["L"],
-                                         Phi=z["Phi"], jumps=jumps, solve_s=float(z["solve_s"]),
-                                         kernel_residual=float(z["kernel_residual"]), from_cache=True)
-            except (OSError, KeyError, ValueError):
-                pass   # corrupt or foreign file: recompute and overwrite
-    sol = solve_kernels(params, n, design, 1.0 / N)
-    g = sol.gains()
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.stem + f".{os.getpid()}.tmp.npz")
+
+    def compute() -> dict[str, np.ndarray]:
+        g = solve_kernels(params, n, design, 1.0 / N).gains()
         jarr = np.array([[jp.i, jp.j, jp.slope, jp.value] for jp in g.jumps], dtype=float).reshape(-1, 4)
-        np.savez(tmp, y=g.y, Kc=g.Kc, L=g.L, Phi=g.Phi, jumps=jarr, solve_s=g.solve_s,
-                 kernel_residual=g.kernel_residual)
-        os.replace(tmp, path)    # atomic: concurrent readers never see a partial file
-    return g
+        return {"y": g.y, "Kc": g.Kc, "L": g.L, "Phi": g.Phi, "jumps": jarr, "solve_s": np.array(g.solve_s),
+                "kernel_residual": np.array(g.kernel_residual)}
+
+    z, hit = cached_arrays("gains", _cache_key(params, n, design, N), compute, cache_dir, use_cache)
+    jumps = tuple(Jump(int(a), int(b), float(s), float(v)) for a, b, s, v in z["jumps"])
+    return FeedbackGains(params=params, n=n, design=design, y=z["y"], Kc=z["Kc"], L=z["L"], Phi=z["Phi"],
+                         jumps=jumps, solve_s=float(z["solve_s"]), kernel_residual=float(z["kernel_residual"]),
+                         from_cache=hit)

@@ -38,6 +38,7 @@ from fmu_plate.parameters import ParameterError, PlateParameters, check_mode
 
 from .modal_sim import cumulative_weights, upwind_derivative
 from .observer_kernels import ObserverDesign, ObserverKernels, observer_kernels, x1_condition
+from .cache import cache_key, cached_arrays
 from .riemann import ModalFields, RiemannModel
 
 __all__ = ["ModalObserver", "MeasurementError", "EstimationRun", "run_on_plant"]
@@ -133,6 +134,7 @@ class ModalObserver:
                 f"x1_condition={self.design.x1_condition!r}, {params!r}"
             )
         self.kernels = kernels
+        self._cache_dir = cache_dir
         self.Pp = kernels.P_plus(self.x)      # (N, 3, 3)
         self.Pm = kernels.P_minus(self.x)
         self.Lx = self.design.Lx(params)
@@ -282,7 +284,9 @@ class ModalObserver:
         Maug[:n, n:n + 6] = By * dt
         Maug[:n, n + 6:n + 9] = BU * dt
         Maug[n:n + 6, n + 9:] = np.eye(6) * dt       # y(t) = y0 + t dy
-        Ex = sla.expm(Maug)
+        # the exponential dominates a warm start: cache it, keyed by the matrix itself
+        Ex = cached_arrays("propagator", cache_key(Maug.tobytes()), lambda: {"Ex": sla.expm(Maug)},
+                           self._cache_dir)[0]["Ex"]
         Phi = Ex[:n, :n]
         Gy = Ex[:n, n:n + 6]
         GU = Ex[:n, n + 6:n + 9]

@@ -49,10 +49,8 @@ series. Only ``M(., 0)`` and ``N(., 0)`` are needed at run time;
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -63,6 +61,7 @@ import scipy.sparse as sp
 
 from fmu_plate.parameters import ParameterError, PlateParameters, check_mode
 
+from .cache import cache_key, cached_arrays, default_cache_dir
 from .riemann import RiemannModel
 
 __all__ = [
@@ -911,16 +910,9 @@ class ObserverKernels:
         return self.N_at(x) @ self.Sigma
 
 
-def default_cache_dir() -> Path:
-    """``$FMU_CONTROLLER_CACHE`` or ``~/.cache/fmu_controller/observer_kernels``."""
-    env = os.environ.get("FMU_CONTROLLER_CACHE")
-    return Path(env) if env else Path.home() / ".cache" / "fmu_controller" / "observer_kernels"
-
-
 def _cache_key(params: PlateParameters, n: int, condition: str, nx: int, tol: float) -> str:
-    payload = json.dumps({"params": params.as_dict(), "n": n, "x1_condition": condition, "nx": nx,
-                          "tol": tol, "solver": SOLVER_VERSION}, sort_keys=True)
-    return hashlib.sha256(payload.encode()).hexdigest()[:32]
+    return cache_key({"params": params.as_dict(), "n": n, "x1_condition": condition, "nx": nx,
+                      "tol": tol, "solver": SOLVER_VERSION})
 
 
 def observer_kernels(
@@ -951,32 +943,20 @@ def observer_kernels(
     if isinstance(nx, bool) or not isinstance(nx, (int, np.integer)) or nx < 4:
         raise ParameterError(f"kernel grid nx = {nx!r} must be an integer >= 4")
     nx = int(nx)
-    path = None
-    if use_cache:
-        cdir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-        path = cdir / f"observer-{_cache_key(params, n, x1_condition, nx, tol)}.npz"
-        if path.exists():
-            try:
-                with np.load(path, allow_pickle=False) as z:
-                    res = json.loads(str(z["residuals"]))
-                    jumps = tuple(Jump(int(a), int(b), float(sl), float(v)) for a, b, sl, v in z["jumps"])
-                    if not residuals or res:
-                        return ObserverKernels(params=params, n=n, x1_condition=x1_condition, x=z["x"],
-                                               M0=z["M0"], Nc0=z["Nc0"], jumps=jumps, residuals=res,
-                                               solve_time=float(z["solve_time"]),
-                                               iterations=int(z["iterations"]), from_cache=True)
-            except (OSError, KeyError, ValueError):
-                pass   # corrupt or foreign file: recompute and overwrite
-    sol = solve_observer_kernels(params, n, x1_condition, nx=nx, tol=tol)
-    res = kernel_residuals(sol) if residuals else {}
-    ok = ObserverKernels(params=params, n=n, x1_condition=x1_condition, x=sol.x, M0=sol.M[:, 0].copy(),
-                         Nc0=sol.Nc[:, 0].copy(), jumps=sol.jumps, residuals=res, solve_time=sol.solve_time,
-                         iterations=sol.iterations)
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.stem + f".{os.getpid()}.tmp.npz")
-        jarr = np.array([[jp.i, jp.j, jp.slope, jp.value] for jp in ok.jumps], dtype=float).reshape(-1, 4)
-        np.savez(tmp, x=ok.x, M0=ok.M0, Nc0=ok.Nc0, jumps=jarr, residuals=json.dumps(res),
-                 solve_time=ok.solve_time, iterations=ok.iterations)
-        os.replace(tmp, path)
-    return ok
+
+    def compute() -> dict[str, np.ndarray]:
+        sol = solve_observer_kernels(params, n, x1_condition, nx=nx, tol=tol)
+        res = kernel_residuals(sol) if residuals else {}
+        jarr = np.array([[jp.i, jp.j, jp.slope, jp.value] for jp in sol.jumps], dtype=float).reshape(-1, 4)
+        return {"x": sol.x, "M0": sol.M[:, 0].copy(), "Nc0": sol.Nc[:, 0].copy(), "jumps": jarr,
+                "residuals": np.array(json.dumps(res)), "solve_time": np.array(sol.solve_time),
+                "iterations": np.array(sol.iterations)}
+
+    # with residuals it is a different file (they cost O(nx^3) to evaluate)
+    prefix = "observer-residuals" if residuals else "observer"
+    z, hit = cached_arrays(prefix, _cache_key(params, n, x1_condition, nx, tol), compute, cache_dir, use_cache)
+    res = json.loads(str(z["residuals"]))
+    jumps = tuple(Jump(int(a), int(b), float(sl), float(v)) for a, b, sl, v in z["jumps"])
+    return ObserverKernels(params=params, n=n, x1_condition=x1_condition, x=z["x"], M0=z["M0"], Nc0=z["Nc0"],
+                           jumps=jumps, residuals=res, solve_time=float(z["solve_time"]),
+                           iterations=int(z["iterations"]), from_cache=hit)
