@@ -135,6 +135,13 @@ def study_decay(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) ->
                               stop=stop, options=opts,
                               labels={"route": "FMU", "ic": "paper", "delta": d, "l": 20.0, "observer_nx": 50,
                                       "designed_rate": designed_energy_rate(PAPER, (d,) * 3, (20.0,) * 3)}))
+        # with Kelvin-Voigt damping the high-frequency content of the plate dies out (study 4)
+        for d in deltas:
+            cases.append(Case(f"delta={d:g} l=5 damping=0.01", plant={"damping": 0.01},
+                              controller=_paper_controller(d, 5.0), stop=stop, options=opts,
+                              labels={"route": "FMU", "ic": "paper", "damping": 0.01, "delta": d, "l": 5.0,
+                                      "observer_nx": 25,
+                                      "designed_rate": designed_energy_rate(PAPER, (d,) * 3, (5.0,) * 3)}))
     rows = run_sweep(cases, fmus, client=client, progress=_PROGRESS, title="decay")
     # the same loop in process from a smooth state (open-loop eigenmodes, no fronts)
     smooth = [(Case(f"smooth delta={d:g} l=5", controller=_paper_controller(d, 5.0), stop=stop, options=opts,
@@ -152,7 +159,8 @@ def study_decay(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) ->
         r["early_over_designed"] = _num(r.get("early_decay_rate")) / _num(r.get("designed_rate"))
         # what the discretized observer allows at most: 2 min(delta, slowest observer-error rate on its grid)
         r["grid_ceiling"] = 2 * min(r["delta"], ceilings.get((r["l"], r["observer_nx"]), float("nan")))
-    cols = ["name", "route", "ic", "delta", "l", "observer_nx", "designed_rate", "grid_ceiling", "early_decay_rate",
+    cols = ["name", "route", "ic", "damping", "delta", "l", "observer_nx", "designed_rate", "grid_ceiling",
+            "early_decay_rate",
             "early_over_designed", "early_fit_t_start", "early_fit_t_end", "decay_rate", "measured_over_designed",
             "fit_t_start", "fit_t_end", "energy_ratio", "energy_max_ratio", "mode1_rate", "mode2_rate", "mode3_rate",
             "mode0_rate", "mode1_ratio", "mode2_ratio", "mode3_ratio", "peak_U1", "peak_U2", "peak_U3",
@@ -161,10 +169,14 @@ def study_decay(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) ->
 
     plt = _plt()
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.6))
-    groups = [("FMU, paper state, l = 5", lambda r: r["route"] == "FMU" and r["l"] == 5 and r["observer_nx"] == 25, "o"),
-              ("FMU, paper state, l = 20", lambda r: r["route"] == "FMU" and r["l"] == 20 and r["observer_nx"] == 25, "s"),
+    def plain(r: dict) -> bool:
+        return r["route"] == "FMU" and r["observer_nx"] == 25 and not r.get("damping")
+
+    groups = [("FMU, paper state, l = 5", lambda r: plain(r) and r["l"] == 5, "o"),
+              ("FMU, paper state, l = 20", lambda r: plain(r) and r["l"] == 20, "s"),
               ("FMU, l = 20, observer_nx = 50", lambda r: r["observer_nx"] == 50, "^"),
-              ("in-process, smooth state, l = 5", lambda r: r["route"] == "in-process", "D")]
+              ("in-process, smooth state, l = 5", lambda r: r["route"] == "in-process", "D"),
+              ("FMU, paper state, l = 5, damping 0.01", lambda r: bool(r.get("damping")), "v")]
     for label, pick, mk in groups:
         sel = [r for r in rows if pick(r)]
         if not sel:
@@ -181,7 +193,7 @@ def study_decay(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) ->
     ax[0].set_title(f"Energy decay: early [{EARLY[0]:.2f}, {EARLY[1]:.2f}] s, late [{EARLY[1]:.2f}, {stop:g}] s")
     ax[0].legend(fontsize=6)
     ax[0].grid(alpha=0.3)
-    sel = [r for r in rows if r["route"] == "FMU" and r["l"] == 5 and r["observer_nx"] == 25]
+    sel = [r for r in rows if plain(r) and r["l"] == 5]
     for c, col in zip(("peak_U1", "peak_U2", "peak_U3"), ("C0", "C1", "C2")):
         ax[1].semilogy([r["delta"] for r in sel], [_num(r.get(c)) for r in sel], "o-", color=col, label=c[5:])
     ax1 = ax[1].twinx()
@@ -423,6 +435,17 @@ def study_robustness(fmus: FmuBundle, out: Path, client: Any, quick: bool = Fals
         cases.append(case(f"theta x{f:g}", "design theta / plant theta", f, {"theta": PAPER.theta * f}))
     for f in factors:
         cases.append(case(f"xi x{f:g}", "design xi / plant xi", f, {"xi": PAPER.xi * f}))
+    if not quick:
+        # the paper's theta and xi are small; the same mismatch near the kernel limit, at U = 300 m/s of
+        # Table 2 (xi = 5.0, theta = 0.0168), where the modal model still delivers the design
+        p3 = flow_parameters(300.0)
+        fast = {"theta": p3.theta, "xi": p3.xi}
+        for nm, ctl in [("U=300 nominal", {}), ("U=300 theta x0.75", {"theta": 0.75 * p3.theta}),
+                        ("U=300 theta x1.25", {"theta": 1.25 * p3.theta}), ("U=300 xi x0.75", {"xi": 0.75 * p3.xi}),
+                        ("U=300 xi x1.25", {"xi": 1.25 * p3.xi})]:
+            c = case(nm, "design / plant at U = 300 m/s", nm.split()[-1], {**fast, **ctl})
+            cases.append(Case(c.name, plant=fast, controller=c.controller, stop=stop, options=c.options,
+                              labels=c.labels))
     for s in ((1e-2,) if quick else (1e-3, 1e-2, 1e-1)):
         cases.append(case(f"noise {s:g}", "measurement noise (relative)", s,
                           options=CaseOptions(noise=s, noise_seed=1, early_fit=EARLY)))
@@ -617,7 +640,8 @@ def study_truncation(fmus: FmuBundle, out: Path, client: Any, quick: bool = Fals
     cols = ["name", "route", "N", "damping", "ic_modes", "early_decay_rate", "decay_rate", "energy_ratio",
             "energy_max_ratio"]
     for n in range(n_max + 1):
-        cols += [f"mode{n}_amp0", f"mode{n}_rate", f"mode{n}_ratio", f"mode{n}_max_ratio", f"mode{n}_open_rate"]
+        cols += [f"mode{n}_amp0", f"mode{n}_max", f"mode{n}_rate", f"mode{n}_ratio", f"mode{n}_max_ratio",
+                 f"mode{n}_open_rate"]
     cols += ["peak_U1", "peak_U2", "peak_U3", "status", "error", "wall_s"]
     write_csv(rows, out / "truncation.csv", cols)
 

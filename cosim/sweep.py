@@ -19,8 +19,10 @@ and returns a flat metrics dict (:func:`case_metrics`), never the trajectories:
 ``wall_s``                wall time of the case on its worker [s], ``init_s`` of which
                           initializing the two FMUs (kernel solves, plate set-up)
 ``mode{n}_rate`` ...      with ``options.modes = M``: per Fourier mode ``n = 0..M`` the
-                          decay rate, ``_ratio`` (final/initial) and ``_max_ratio`` of the
-                          free-edge modal amplitude ``sqrt(w_n^2 + alpha_n^2 + beta_n^2)(t, 0)``
+                          decay rate (late window), ``_ratio`` (final/initial), ``_max_ratio``,
+                          ``_amp0`` and ``_max`` of the free-edge modal amplitude
+                          ``sqrt(w_n^2 + alpha_n^2 + beta_n^2)(t, 0)``; rate and ratios are NaN
+                          for a mode not excited at t = 0 (amplitude below 1e-12 of the largest)
 ========================  =====================================================
 
 plus the case's ``name``, its ``labels`` and its start values (``plant.NAME``,
@@ -414,15 +416,22 @@ def case_metrics(case: Case, result: CosimResult) -> dict[str, Any]:
     if case.options.modes >= 0:
         L = float(case.plant_values.get("L", 9.0))
         amp = _modal_amplitudes({c: result.group(c) for c in ("w", "alpha", "beta")}, L, case.options.modes)
+        # a mode whose initial amplitude is at rounding level (1e-12 of the largest) was not excited:
+        # its rate and ratios would be rounding noise, so only its largest amplitude is reported
+        excited = amp[0] > 1e-12 * max(float(np.nanmax(amp[0])), 1e-300)
+        nan = float("nan")
         for n in range(case.options.modes + 1):
             a = amp[:, n]
             a0 = float(a[0])
-            scale = a0 if a0 > 0 else float(np.nanmax(a))
-            mf = _fit(t, a, t0, t1, case.options.energy_floor ** 0.5 * max(scale, 1e-300))
             row[f"mode{n}_amp0"] = a0
-            row[f"mode{n}_rate"] = mf["rate"]
-            row[f"mode{n}_ratio"] = float(a[-1] / a0) if a0 > 0 else float("nan")
-            row[f"mode{n}_max_ratio"] = float(np.nanmax(a) / a0) if a0 > 0 else float("nan")
+            row[f"mode{n}_max"] = float(np.nanmax(a))
+            if excited[n]:
+                mf = _fit(t, a, t0, t1, case.options.energy_floor ** 0.5 * a0)
+                row[f"mode{n}_rate"] = mf["rate"]
+                row[f"mode{n}_ratio"] = float(a[-1] / a0)
+                row[f"mode{n}_max_ratio"] = float(np.nanmax(a) / a0)
+            else:
+                row[f"mode{n}_rate"] = row[f"mode{n}_ratio"] = row[f"mode{n}_max_ratio"] = nan
     diverged = (not finite) or (E0 > 0 and row["energy_max_ratio"] > case.options.diverge_ratio)
     row["status"] = "diverged" if diverged else "ok"
     return row
@@ -712,7 +721,9 @@ def run_sweep(cases: Sequence[Case], fmus: FmuBundle | Mapping[str, str | Path],
     bundle = fmus if isinstance(fmus, FmuBundle) else FmuBundle.from_paths(fmus)
     with (contextlib.nullcontext(client) if client is not None
           else local_client(n_workers, scheduler)) as cl:
-        shipped = cl.scatter(bundle, broadcast=True)   # once per worker, not once per case
+        # once per worker, not once per case; a fresh key per sweep, so that a second sweep on the
+        # same client never meets the first one's copy while the scheduler is releasing it
+        shipped = cl.scatter(bundle, broadcast=True, hash=False)
         futures = [cl.submit(run_case, c, shipped, pure=False, key=f"{title}-{i}-{c.name}")
                    for i, c in enumerate(cases)]
         from distributed import as_completed

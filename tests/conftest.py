@@ -1,9 +1,10 @@
-"""Shared test fixtures: both FMUs, built once per test session.
+"""Shared pytest fixtures.
 
-``fmus`` builds ``ElasticPlate.fmu`` and ``PlateController.fmu`` with
-``build_fmus.build`` (the same path as ``python build_fmus.py``) into a session
-temporary folder and returns ``{"ElasticPlate": path, "PlateController": path}``.
-Tests that need an FMU should use it instead of building their own.
+``project_fmus``: the project's two FMUs (``ElasticPlate``, ``PlateController``),
+built once per test session from the working tree by :func:`build_fmus.build` (the
+same path as ``python build_fmus.py``) into a temporary folder, with the default
+options (Ns = 37, 5 field rows). Tests that need the real FMUs should use it
+rather than build their own copies.
 """
 from __future__ import annotations
 
@@ -18,7 +19,12 @@ if str(REPO) not in sys.path:
 
 
 @pytest.fixture(scope="session")
-def fmus(tmp_path_factory) -> dict[str, Path]:
+def project_fmus(tmp_path_factory) -> dict[str, Path]:
+    """``{"ElasticPlate": path, "PlateController": path}``, built once per session."""
     import build_fmus
 
-    return build_fmus.build(tmp_path_factory.mktemp("dist"), quiet=True)
+    built = build_fmus.build(tmp_path_factory.mktemp("project_fmus"), quiet=True)
+    missing = {"ElasticPlate", "PlateController"} - set(built)
+    if missing:
+        raise RuntimeError(f"build_fmus.build did not build {sorted(missing)}")
+    return {name: Path(path) for name, path in built.items()}

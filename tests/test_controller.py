@@ -61,7 +61,8 @@ def test_fast_step_equals_the_per_mode_output_feedback(core):
     loads = [core.start(samples[0])] + [core.step(m) for m in samples[1:]]
     refs = []
     for n in range(s.N + 1):
-        ob = ModalObserver(s.params, n, ObserverDesign(s.l), nx=s.observer_nx, dt=1e-3)
+        ob = ModalObserver(s.params, n, ObserverDesign(s.l), nx=s.observer_nx, dt=1e-3,
+                           kernel_nx=max(s.observer_nx, 50))
         law = StateFeedbackLaw(feedback_gains(s.params, n, StateFeedbackDesign(s.delta), dx=s.kernel_dx), ob.x)
         refs.append(OutputFeedback.from_law(ob, law))
     for k, m in enumerate(samples):
