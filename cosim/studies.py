@@ -54,6 +54,8 @@ __all__ = ["study_decay", "study_flutter", "study_robustness", "study_truncation
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = REPO / "docs" / "studies"
 PAPER = PlateParameters()
+#: the PlateController FMU's default observer grid (cells per mode); the studies set it explicitly
+OBS_NX = 50
 #: progress counter of the sweeps (the command line turns it on, also when stderr is not a terminal)
 _PROGRESS: bool | None = None
 #: Table 2's flow speed [m/s]
@@ -125,27 +127,29 @@ def study_decay(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) ->
     for l in gains:
         for d in deltas:
             designed = designed_energy_rate(PAPER, (d,) * 3, (l,) * 3)
-            cases.append(Case(f"delta={d:g} l={l:g}", controller=_paper_controller(d, l), stop=stop, options=opts,
-                              labels={"route": "FMU", "ic": "paper", "delta": d, "l": l, "observer_nx": 25,
+            cases.append(Case(f"delta={d:g} l={l:g}", controller=_paper_controller(d, l, observer_nx=OBS_NX),
+                              stop=stop, options=opts,
+                              labels={"route": "FMU", "ic": "paper", "delta": d, "l": l, "observer_nx": OBS_NX,
                                       "designed_rate": designed}))
     if not quick:
-        # is the ceiling the grid's? the same two cases with twice the observer grid
-        for d in (4.0, 8.0):
-            cases.append(Case(f"delta={d:g} l=20 observer_nx=50", controller=_paper_controller(d, 20.0, observer_nx=50),
+        # is the ceiling the grid's? the same cases with half the observer grid
+        for d in (0.5, 2.0, 8.0):
+            cases.append(Case(f"delta={d:g} l=20 observer_nx=25", controller=_paper_controller(d, 20.0, observer_nx=25),
                               stop=stop, options=opts,
-                              labels={"route": "FMU", "ic": "paper", "delta": d, "l": 20.0, "observer_nx": 50,
+                              labels={"route": "FMU", "ic": "paper", "delta": d, "l": 20.0, "observer_nx": 25,
                                       "designed_rate": designed_energy_rate(PAPER, (d,) * 3, (20.0,) * 3)}))
         # with Kelvin-Voigt damping the high-frequency content of the plate dies out (study 4)
         for d in deltas:
             cases.append(Case(f"delta={d:g} l=5 damping=0.01", plant={"damping": 0.01},
-                              controller=_paper_controller(d, 5.0), stop=stop, options=opts,
+                              controller=_paper_controller(d, 5.0, observer_nx=OBS_NX), stop=stop, options=opts,
                               labels={"route": "FMU", "ic": "paper", "damping": 0.01, "delta": d, "l": 5.0,
-                                      "observer_nx": 25,
+                                      "observer_nx": OBS_NX,
                                       "designed_rate": designed_energy_rate(PAPER, (d,) * 3, (5.0,) * 3)}))
     rows = run_sweep(cases, fmus, client=client, progress=_PROGRESS, title="decay")
     # the same loop in process from a smooth state (open-loop eigenmodes, no fronts)
-    smooth = [(Case(f"smooth delta={d:g} l=5", controller=_paper_controller(d, 5.0), stop=stop, options=opts,
-                    labels={"route": "in-process", "ic": "eigen", "delta": d, "l": 5.0, "observer_nx": 25,
+    smooth = [(Case(f"smooth delta={d:g} l=5", controller=_paper_controller(d, 5.0, observer_nx=OBS_NX), stop=stop,
+                    options=opts,
+                    labels={"route": "in-process", "ic": "eigen", "delta": d, "l": 5.0, "observer_nx": OBS_NX,
                             "designed_rate": designed_energy_rate(PAPER, (d,) * 3, (5.0,) * 3)}), "eigen")
               for d in deltas]
     rows += map_parallel(_inprocess_task, smooth, client=client, progress=_PROGRESS, title="decay-smooth",
@@ -170,11 +174,11 @@ def study_decay(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) ->
     plt = _plt()
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.6))
     def plain(r: dict) -> bool:
-        return r["route"] == "FMU" and r["observer_nx"] == 25 and not r.get("damping")
+        return r["route"] == "FMU" and r["observer_nx"] == OBS_NX and not r.get("damping")
 
     groups = [("FMU, paper state, l = 5", lambda r: plain(r) and r["l"] == 5, "o"),
               ("FMU, paper state, l = 20", lambda r: plain(r) and r["l"] == 20, "s"),
-              ("FMU, l = 20, observer_nx = 50", lambda r: r["observer_nx"] == 50, "^"),
+              ("FMU, l = 20, observer_nx = 25", lambda r: r["observer_nx"] == 25, "^"),
               ("in-process, smooth state, l = 5", lambda r: r["route"] == "in-process", "D"),
               ("FMU, paper state, l = 5, damping 0.01", lambda r: bool(r.get("damping")), "v")]
     for label, pick, mk in groups:
@@ -268,18 +272,19 @@ def _flutter_point(task: dict) -> dict:
         row["closed_rate_state_feedback"] = float(ev.real.max())
         obs = ModalObserver(p, n, ObserverDesign((l,) * 3), nx=25)
         of = OutputFeedback.from_law(obs, StateFeedbackLaw(sol, obs.x))
-        ev = np.linalg.eigvals(of.closed_loop(plant))
+        # the observer on the FMU's default grid (50 cells) against a finer plant (100 cells)
+        obs50 = ModalObserver(p, n, ObserverDesign((l,) * 3), nx=OBS_NX)
+        of50 = OutputFeedback.from_law(obs50, StateFeedbackLaw(sol, obs50.x))
+        ev = np.linalg.eigvals(of50.closed_loop(plant))
         row["closed_rate_output_feedback"] = float(ev.real.max())
-        ev_low = ev[np.abs(ev.imag) <= 0.3 * 25]
+        ev_low = ev[np.abs(ev.imag) <= 0.3 * OBS_NX]
         row["closed_rate_output_feedback_resolved"] = float(ev_low.real.max()) if ev_low.size else nan
         row["observer_rate_nx25"] = float(-obs.spectrum().real.max())
         plant_m = RiemannPlant(RiemannModel(p, n), nx=25, input="physical")
         ev = np.linalg.eigvals(of.closed_loop(plant_m))
         row["closed_rate_output_feedback_matched"] = float(ev.real.max())
         # the same on 50 cells: how much of the gap to the design is the grid's
-        obs50 = ModalObserver(p, n, ObserverDesign((l,) * 3), nx=50)
-        of50 = OutputFeedback.from_law(obs50, StateFeedbackLaw(sol, obs50.x))
-        ev = np.linalg.eigvals(of50.closed_loop(RiemannPlant(RiemannModel(p, n), nx=50, input="physical")))
+        ev = np.linalg.eigvals(of50.closed_loop(RiemannPlant(RiemannModel(p, n), nx=OBS_NX, input="physical")))
         row["closed_rate_output_feedback_matched50"] = float(ev.real.max())
     except Exception as exc:  # noqa: BLE001 - beyond the limit the kernels or the loops fail: a row says so
         for k in ("kernel_residual", "kernel_scale", "kernel_rel_residual", "kernel_bc_rel",
@@ -351,7 +356,7 @@ def study_flutter(fmus: FmuBundle | None, out: Path, client: Any, quick: bool = 
         for U in fmu_speeds:
             p = flow_parameters(U)
             cases.append(Case(f"fmu U={U:g}", plant={"theta": p.theta, "xi": p.xi},
-                              controller=_paper_controller(delta, l, theta=p.theta, xi=p.xi), stop=12.0,
+                              controller=_paper_controller(delta, l, theta=p.theta, xi=p.xi, observer_nx=OBS_NX), stop=12.0,
                               options=CaseOptions(early_fit=EARLY),
                               labels={"U": U, "theta": p.theta, "xi": p.xi,
                                       "designed_rate": designed_energy_rate(p, (delta,) * 3, (l,) * 3)}))
@@ -421,7 +426,7 @@ def study_robustness(fmus: FmuBundle, out: Path, client: Any, quick: bool = Fals
     delta, l = 2.0, 5.0
     stop = 9.0 if quick else 12.0
     designed = designed_energy_rate(PAPER, (delta,) * 3, (l,) * 3)
-    base = _paper_controller(delta, l)
+    base = _paper_controller(delta, l, observer_nx=OBS_NX)
     lab = {"designed_rate": designed}
 
     def case(name: str, kind: str, value: Any, controller: dict | None = None, step: float = 1e-3,
@@ -538,7 +543,7 @@ def run_inprocess(case: Case, ic_modes: Sequence[int] | str) -> dict:
     the held loads, the new free-edge values to ``PlateControllerCore.step``, its
     loads to the plant; at t = 0 ``core.start``. Plant and controller settings are
     the case's start values with the FMUs' defaults (plate grid, ``dt_max`` 1 ms,
-    ``observer_nx`` 25, ``kernel_dx`` 0.01). Returns the metrics row of
+    ``observer_nx`` 50, ``kernel_dx`` 0.01). Returns the metrics row of
     :func:`cosim.sweep.case_metrics` (a worker task; never raises).
     """
     from fmu_controller.controller import ControllerSettings, PlateControllerCore
@@ -567,7 +572,7 @@ def run_inprocess(case: Case, ic_modes: Sequence[int] | str) -> dict:
             delta=(cv.get("delta1", 5.0), cv.get("delta2", 5.0), cv.get("delta3", 5.0)),
             l=(cv.get("l1", 5.0), cv.get("l2", 5.0), cv.get("l3", 5.0)),
             control_enabled=bool(cv.get("control_enabled", True)), stations=37, field_rows=5,
-            observer_nx=int(cv.get("observer_nx", 25)), kernel_dx=float(cv.get("kernel_dx", 0.01)))
+            observer_nx=int(cv.get("observer_nx", OBS_NX)), kernel_dx=float(cv.get("kernel_dx", 0.01)))
         core = PlateControllerCore(settings, dt=case.step)
         init_s = time.perf_counter() - t0
         h, n_steps, every = case.step, round(case.stop / case.step), case.record_every
@@ -613,7 +618,7 @@ def study_truncation(fmus: FmuBundle, out: Path, client: Any, quick: bool = Fals
     damping = 0.01
     Ns = (1, 3) if quick else (1, 3, 6)
     opts = CaseOptions(modes=n_max, early_fit=EARLY)
-    ctrl = _paper_controller(delta, l)
+    ctrl = _paper_controller(delta, l, observer_nx=OBS_NX)
     fmu_cases = [Case(f"fmu N={N} damping={d:g}", plant={"damping": d}, controller={**ctrl, "N": N}, stop=stop,
                       options=opts, labels={"route": "FMU", "N": N, "damping": d, "ic_modes": "0 1 2 3"})
                  for d in ((damping,) if quick else (0.0, damping)) for N in Ns]
