@@ -50,7 +50,8 @@ from fmu_controller.observer import ModalObserver, run_on_plant  # noqa: E402
 from fmu_controller.observer_kernels import ObserverDesign, kernel_residuals, solve_observer_kernels  # noqa: E402
 from fmu_controller.output_feedback import OutputFeedback  # noqa: E402
 from fmu_controller.riemann import RiemannModel  # noqa: E402
-from fmu_controller.state_feedback import StateFeedbackLaw, fit_decay_rate  # noqa: E402
+from fmu_controller.decay import fit_decay_rate  # noqa: E402
+from fmu_controller.state_feedback import StateFeedbackLaw  # noqa: E402
 from fmu_plate import PlateParameters  # noqa: E402
 
 VARIANTS = {
@@ -139,7 +140,7 @@ def feedback_case(kind, params, n, delta, l, nx, plant_nx, cache, gcache, design
     case = {
         "kind": kind, "n": n, "delta": list(delta), "l": [l, l, l], "nx": nx, "plant_nx": plant_nx,
         "designed": list(delta), "fitted": [_r(f.rate) for f in fits],
-        "fit_window": [[_r(f.t0, 3), _r(f.t1, 3)] for f in fits],
+        "fit_window": [[_r(f.t_start, 3), _r(f.t_end, 3)] for f in fits],
         "fit_local_spread": [_r(f.local_spread, 4) for f in fits],
         "spectral_abscissa": _r(absc),
     }

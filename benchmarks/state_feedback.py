@@ -30,7 +30,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from fmu_controller.kernels import StateFeedbackDesign, feedback_gains, solve_kernels  # noqa: E402
 from fmu_controller.modal_sim import RiemannPlant, paper_initial_state  # noqa: E402
 from fmu_controller.riemann import RiemannModel  # noqa: E402
-from fmu_controller.state_feedback import BacksteppingTransform, StateFeedbackLaw, fit_decay_rate  # noqa: E402
+from fmu_controller.decay import fit_decay_rate  # noqa: E402
+from fmu_controller.state_feedback import BacksteppingTransform, StateFeedbackLaw  # noqa: E402
 from fmu_plate import PlateParameters  # noqa: E402
 
 
@@ -67,7 +68,7 @@ def run_case(params, n, delta, dx, nx, dt, cache_dir):
         "n": n, "delta": list(delta), "designed": list(delta),
         "fitted": [round(f.rate, 5) for f in fits],
         "rel_error": [round(f.rate / d - 1.0, 5) for f, d in zip(fits, delta)],
-        "fit_window": [[round(f.t0, 3), round(f.t1, 3)] for f in fits],
+        "fit_window": [[round(f.t_start, 3), round(f.t_end, 3)] for f in fits],
         "fit_efolds": [round(f.efolds, 2) for f in fits],
         "fit_local_spread": [round(f.local_spread, 4) for f in fits],
         "kernel_residual": r.pde_max, "kernel_residual_rms": r.pde_rms, "kernel_residual_scale": r.scale,

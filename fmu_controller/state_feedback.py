@@ -32,8 +32,7 @@ from fmu_controller.kernels import FeedbackGains, Jump, KernelSolution
 from fmu_controller.riemann import RiemannModel
 from fmu_plate.parameters import ParameterError
 
-__all__ = ["StateFeedbackLaw", "BacksteppingTransform", "functional_weights", "interpolation_matrix",
-           "DecayFit", "fit_decay_rate"]
+__all__ = ["StateFeedbackLaw", "BacksteppingTransform", "functional_weights", "interpolation_matrix"]
 
 _G3X, _G3W = np.polynomial.legendre.leggauss(3)
 
@@ -244,41 +243,3 @@ class BacksteppingTransform:
         return np.sqrt(np.trapezoid(np.sum(sigma**2, axis=-1), self.xs, axis=-1))
 
 
-@dataclass(frozen=True)
-class DecayFit:
-    """Exponential fit ``|a(t)| ~ exp(-rate t)`` on ``[t0, t1]``.
-
-    ``efolds`` is ``log(|a(t0)| / |a(t1)|)`` (data), ``local_spread`` the largest
-    relative deviation of the local rate ``-d log|a|/dt`` (centred
-    differences) from ``rate`` inside the window: a window that reaches the
-    numerical floor, or a signal that is not (yet) a single exponential,
-    shows up there.
-    """
-
-    rate: float
-    t0: float
-    t1: float
-    efolds: float
-    local_spread: float
-
-
-def fit_decay_rate(t: np.ndarray, a: np.ndarray, t_start: float, efolds: float = 2.5) -> DecayFit:
-    """Least-squares fit of ``log|a|`` on the window from ``t_start`` over ``efolds`` e-folds (from the data).
-
-    The window ends where ``|a|`` has fallen by ``exp(efolds)`` below its
-    value at ``t_start`` (or at the last sample). No designed rate is used.
-    """
-    t = np.asarray(t, float)
-    la = np.log(np.abs(np.asarray(a, float)))
-    i0 = int(np.searchsorted(t, t_start))
-    if i0 >= t.size - 3:
-        raise ValueError(f"t_start = {t_start!r} leaves fewer than 3 samples")
-    below = np.nonzero(la[i0:] <= la[i0] - efolds)[0]
-    i1 = i0 + (int(below[0]) if below.size else t.size - 1 - i0)
-    i1 = max(i1, i0 + 3)
-    tw, lw = t[i0:i1 + 1], la[i0:i1 + 1]
-    slope = np.polyfit(tw, lw, 1)[0]
-    local = -np.gradient(lw, tw)
-    spread = float(np.max(np.abs(local[1:-1] / -slope - 1.0))) if tw.size > 2 else float("nan")
-    return DecayFit(rate=float(-slope), t0=float(tw[0]), t1=float(tw[-1]), efolds=float(lw[0] - lw[-1]),
-                    local_spread=spread)

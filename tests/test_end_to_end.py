@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.analysis import fit_decay_rate
+from fmu_controller.decay import fit_decay_rate
 from cosim.paper_scenario import run_loop, run_paper_scenario
 
 T_FIT = 3.5 * math.sqrt(3.0)

@@ -13,12 +13,8 @@ import pytest
 from fmu_controller.kernels import StateFeedbackDesign, solve_kernels
 from fmu_controller.modal_sim import RiemannPlant, paper_initial_state
 from fmu_controller.riemann import RiemannModel
-from fmu_controller.state_feedback import (
-    BacksteppingTransform,
-    StateFeedbackLaw,
-    fit_decay_rate,
-    functional_weights,
-)
+from fmu_controller.decay import fit_decay_rate
+from fmu_controller.state_feedback import BacksteppingTransform, StateFeedbackLaw, functional_weights
 from fmu_plate import ParameterError, PlateParameters
 
 PAPER = PlateParameters()
@@ -136,7 +132,7 @@ def test_fit_decay_rate_recovers_an_exponential():
     a = 3e-3 * np.exp(-2.0 * t) + 1e-12 * np.sin(40 * t)      # floor far below the window
     fit = fit_decay_rate(t, a, 1.0, efolds=2.5)
     assert fit.rate == pytest.approx(2.0, rel=1e-6)
-    assert fit.t1 == pytest.approx(2.25, abs=0.011)
+    assert fit.t_end == pytest.approx(2.25, abs=0.011)
     # a window that runs into the floor is flagged by the local rate
     bad = fit_decay_rate(t, 3e-3 * np.exp(-2.0 * t) + 1e-7, 1.0, efolds=6.0)
     assert bad.local_spread > 0.05       # the tolerance test_decay_assignment uses
