@@ -59,7 +59,7 @@ import numpy as np
 
 from fmu_controller.cache import cache_key, cached_arrays, default_cache_dir
 from fmu_controller.riemann import RiemannModel
-from fmu_plate.parameters import ParameterError, PlateParameters, check_mode
+from fmu_plate.parameters import ParameterError, PlateParameters, check_mode, check_positive
 
 __all__ = [
     "SOLVER_VERSION",
@@ -101,22 +101,8 @@ class StateFeedbackDesign:
             raise ParameterError(f"delta = {self.delta!r} must be a sequence of 3 numbers") from exc
         if len(vals) != 3:
             raise ParameterError(f"delta = {self.delta!r} must have exactly 3 entries (delta1, delta2, delta3)")
-        out = []
-        for i, v in enumerate(vals, start=1):
-            if isinstance(v, bool):
-                raise ParameterError(f"delta{i} = {v!r} must be a number > 0")
-            try:
-                f = float(v)
-            except (TypeError, ValueError) as exc:
-                raise ParameterError(f"delta{i} = {v!r} is not a number; it must be finite and > 0") from exc
-            if not math.isfinite(f):
-                raise ParameterError(f"delta{i} = {f!r} must be finite (a decay rate > 0)")
-            if f <= 0.0:
-                raise ParameterError(
-                    f"delta{i} = {f!r} must be > 0: it is the assigned decay rate of x{i} "
-                    "(E1 = -diag(delta) must be Hurwitz)"
-                )
-            out.append(f)
+        out = [check_positive(f"delta{i}", v, f"it is the assigned decay rate of x{i} (E1 = -diag(delta) "
+                                              "must be Hurwitz)") for i, v in enumerate(vals, start=1)]
         object.__setattr__(self, "delta", tuple(out))
 
 

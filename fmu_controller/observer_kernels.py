@@ -59,7 +59,7 @@ from typing import Callable
 import numpy as np
 import scipy.sparse as sp
 
-from fmu_plate.parameters import ParameterError, PlateParameters, check_mode
+from fmu_plate.parameters import ParameterError, PlateParameters, check_mode, check_positive
 
 from .cache import cache_key, cached_arrays, default_cache_dir
 from .riemann import RiemannModel
@@ -84,18 +84,6 @@ SOLVER_VERSION = "observer-kernels-1"
 
 #: The conditions at x = 1 that can be imposed on the kernels (see :func:`x1_condition`).
 X1_CONDITIONS = ("corrected", "no_alpha", "paper")
-
-
-def _check_gain(name: str, value: object) -> float:
-    try:
-        v = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(f"{name} = {value!r} is not a number") from exc
-    if not math.isfinite(v):
-        raise ParameterError(f"{name} = {v!r} must be finite")
-    if v <= 0.0:
-        raise ParameterError(f"{name} = {v!r} must be > 0 (an observer gain sets a decay rate)")
-    return v
 
 
 @dataclass(frozen=True)
@@ -135,7 +123,8 @@ class ObserverDesign:
             raise ParameterError(f"observer gains l = {self.l!r} must be a sequence of 3 numbers") from exc
         if len(values) != 3:
             raise ParameterError(f"observer gains l = {self.l!r} must have 3 entries (L1, L2, L3), got {len(values)}")
-        object.__setattr__(self, "l", tuple(_check_gain(f"observer gain L{i + 1}", v) for i, v in enumerate(values)))
+        object.__setattr__(self, "l", tuple(check_positive(f"observer gain L{i + 1}", v, "an observer gain sets a decay rate")
+                                           for i, v in enumerate(values)))
         if self.x1_condition not in X1_CONDITIONS:
             raise ParameterError(
                 f"x1_condition = {self.x1_condition!r} must be one of {X1_CONDITIONS}"

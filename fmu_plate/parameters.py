@@ -17,7 +17,7 @@ import numbers
 from dataclasses import dataclass, fields
 from typing import Callable
 
-__all__ = ["PlateParameters", "PhysicalPlate", "ParameterError", "check_mode"]
+__all__ = ["PlateParameters", "PhysicalPlate", "ParameterError", "check_mode", "check_positive"]
 
 
 class ParameterError(ValueError):
@@ -25,6 +25,8 @@ class ParameterError(ValueError):
 
 
 def _check_finite(name: str, value: float) -> float:
+    if isinstance(value, bool):
+        raise ParameterError(f"{name} = {value!r} is not a number")
     try:
         v = float(value)
     except (TypeError, ValueError) as exc:
@@ -34,10 +36,11 @@ def _check_finite(name: str, value: float) -> float:
     return v
 
 
-def _check_positive(name: str, value: float) -> float:
+def check_positive(name: str, value: object, why: str = "") -> float:
+    """``float(value)`` if it is a finite number > 0, else a ParameterError naming it and the rule."""
     v = _check_finite(name, value)
     if v <= 0.0:
-        raise ParameterError(f"{name} = {v!r} must be > 0")
+        raise ParameterError(f"{name} = {v!r} must be > 0" + (f": {why}" if why else ""))
     return v
 
 
@@ -81,7 +84,7 @@ class PlateParameters:
 
     def __post_init__(self) -> None:
         for name in ("eps", "mu1", "mu2", "a", "L"):
-            object.__setattr__(self, name, _check_positive(name, getattr(self, name)))
+            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
         for name in ("theta", "xi"):
             v = _check_finite(name, getattr(self, name))
             if v < 0.0:
@@ -218,7 +221,7 @@ class PhysicalPlate:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            object.__setattr__(self, f.name, _check_positive(f.name, getattr(self, f.name)))
+            object.__setattr__(self, f.name, check_positive(f.name, getattr(self, f.name)))
 
     def to_dimensionless(self) -> PlateParameters:
         """Apply ``eq_dimensionless`` and the definitions after ``eq_2dwave``."""
