@@ -14,10 +14,10 @@ GAINS = dict(delta=(2.0, 2.0, 2.0), l=(20.0, 20.0, 20.0))
 
 
 @pytest.fixture(scope="module")
-def damped(fmus):
+def damped(project_fmus):
     # A little Kelvin-Voigt damping (1e-3): without it the loop stalls (see README, "Where the
     # results differ from the paper").
-    return run_loop(fmus, **GAINS, stop=10.0, record_every=20, plant={"damping": 1e-3})
+    return run_loop(project_fmus, **GAINS, stop=10.0, record_every=20, plant={"damping": 1e-3})
 
 
 @pytest.mark.slow
@@ -47,16 +47,16 @@ def test_closed_loop_rate_is_twice_delta(damped):
 
 
 @pytest.mark.slow
-def test_open_loop_with_estimation_grows(fmus):
-    res = run_loop(fmus, **GAINS, control_enabled=False, stop=10.0, record_every=100)
+def test_open_loop_with_estimation_grows(project_fmus):
+    res = run_loop(project_fmus, **GAINS, control_enabled=False, stop=10.0, record_every=100)
     E = res["energy"]
     assert E[-1] > E[0]
     assert np.all(res.group("U1") == 0.0) and np.all(res.group("U3") == 0.0)
     assert np.max(np.abs(res.group("w_hat"))) > 0.0  # the observer runs
 
 
-def test_paper_scenario_writes_its_figures(fmus, tmp_path):
-    fmu_dir = fmus["ElasticPlate"].parent
+def test_paper_scenario_writes_its_figures(project_fmus, tmp_path):
+    fmu_dir = project_fmus["ElasticPlate"].parent
     res = run_paper_scenario(out_dir=tmp_path, fmu_dir=fmu_dir, stop=0.5, show_plot=False)
     assert set(res.runs) == {"open_loop", "closed_loop", "closed_loop_damped"}
     for name in ("open_loop", "closed_w", "closed_alpha", "closed_beta", "observer_errors", "controls",

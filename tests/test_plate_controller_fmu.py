@@ -24,8 +24,8 @@ FAST = {"N": 2, "observer_nx": 20, "kernel_dx": 0.04}
 
 
 @pytest.fixture(scope="module")
-def ctrl(fmus):
-    path = fmus["PlateController"]
+def ctrl(project_fmus):
+    path = project_fmus["PlateController"]
     md = read_model_description(str(path))
     return path, md, extract(str(path))
 
@@ -84,13 +84,13 @@ def _modal_measurements(steps: int, dt: float = 1e-3) -> list[np.ndarray]:
     return out
 
 
-def test_validate_fmu_reports_no_problem(fmus):
-    assert validate_fmu(str(fmus["PlateController"])) == []
+def test_validate_fmu_reports_no_problem(project_fmus):
+    assert validate_fmu(str(project_fmus["PlateController"])) == []
 
 
-def test_interface_matches_the_plant_by_name(ctrl, fmus):
+def test_interface_matches_the_plant_by_name(ctrl, project_fmus):
     _, md, _ = ctrl
-    plant = read_model_description(str(fmus["ElasticPlate"]))
+    plant = read_model_description(str(project_fmus["ElasticPlate"]))
     c_in = {v.name for v in md.modelVariables if v.causality == "input"}
     c_out = {v.name for v in md.modelVariables if v.causality == "output"}
     p_in = {v.name for v in plant.modelVariables if v.causality == "input"}
