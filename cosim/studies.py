@@ -56,6 +56,8 @@ DEFAULT_OUT = REPO / "docs" / "studies"
 PAPER = PlateParameters()
 #: the PlateController FMU's default observer grid (cells per mode); the studies set it explicitly
 OBS_NX = 50
+#: Kelvin-Voigt damping of the plate in the robustness study
+ROBUSTNESS_DAMPING = 0.01
 #: progress counter of the sweeps (the command line turns it on, also when stderr is not a terminal)
 _PROGRESS: bool | None = None
 #: Table 2's flow speed [m/s]
@@ -134,7 +136,8 @@ def study_decay(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) ->
     if not quick:
         # is the ceiling the grid's? the same cases with half the observer grid
         for d in (0.5, 2.0, 8.0):
-            cases.append(Case(f"delta={d:g} l=20 observer_nx=25", controller=_paper_controller(d, 20.0, observer_nx=25),
+            cases.append(Case(f"delta={d:g} l=20 observer_nx=25",
+                              controller=_paper_controller(d, 20.0, observer_nx=25),
                               stop=stop, options=opts,
                               labels={"route": "FMU", "ic": "paper", "delta": d, "l": 20.0, "observer_nx": 25,
                                       "designed_rate": designed_energy_rate(PAPER, (d,) * 3, (20.0,) * 3)}))
@@ -186,7 +189,8 @@ def study_decay(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) ->
         if not sel:
             continue
         xs = [r["designed_rate"] for r in sel]
-        line, = ax[0].plot(xs, [_num(r.get("early_decay_rate")) for r in sel], mk + "-", label=f"{label}: early window")
+        line, = ax[0].plot(xs, [_num(r.get("early_decay_rate")) for r in sel], mk + "-",
+                           label=f"{label}: early window")
         ax[0].plot(xs, [_num(r.get("decay_rate")) for r in sel], mk + ":", color=line.get_color(), mfc="none",
                    label=f"{label}: late window")
     top = max(r["designed_rate"] for r in rows)
@@ -216,7 +220,8 @@ def study_decay(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) ->
     keys = ("name", "designed_rate", "grid_ceiling", "early_decay_rate", "decay_rate", "energy_ratio", "mode1_rate",
             "mode3_rate", "peak_U1",
             "peak_U2", "peak_U3", "status")
-    return {"rows": len(rows), "stop": stop, "early_window": EARLY, "table": [{k: r.get(k) for k in keys} for r in rows]}
+    return {"rows": len(rows), "stop": stop, "early_window": EARLY,
+            "table": [{k: r.get(k) for k in keys} for r in rows]}
 
 
 # =========================================================================== 2. flutter
@@ -325,7 +330,8 @@ def study_flutter(fmus: FmuBundle | None, out: Path, client: Any, quick: bool = 
     tasks = [{"U": U, "n": n, "delta": delta, "l": l, "kernel_dx": 0.01} for U in speeds for n in modes]
     rows = map_parallel(_flutter_point, tasks, client=client, progress=_PROGRESS, title="flutter-modes",
                         names=[f"U={t['U']:g} n={t['n']}" for t in tasks])
-    plate_rows = [] if quick else map_parallel(_plate_abscissa, list(speeds), client=client, progress=_PROGRESS, title="flutter-plate",
+    plate_rows = [] if quick else map_parallel(_plate_abscissa, list(speeds), client=client, progress=_PROGRESS,
+                                               title="flutter-plate",
                                                names=[f"plate-U={U:g}" for U in speeds])
     plate = {r.get("U"): r for r in plate_rows}
     for r in rows:
@@ -356,7 +362,8 @@ def study_flutter(fmus: FmuBundle | None, out: Path, client: Any, quick: bool = 
         for U in fmu_speeds:
             p = flow_parameters(U)
             cases.append(Case(f"fmu U={U:g}", plant={"theta": p.theta, "xi": p.xi},
-                              controller=_paper_controller(delta, l, theta=p.theta, xi=p.xi, observer_nx=OBS_NX), stop=12.0,
+                              controller=_paper_controller(delta, l, theta=p.theta, xi=p.xi, observer_nx=OBS_NX),
+                              stop=12.0,
                               options=CaseOptions(early_fit=EARLY),
                               labels={"U": U, "theta": p.theta, "xi": p.xi,
                                       "designed_rate": designed_energy_rate(p, (delta,) * 3, (l,) * 3)}))
@@ -427,11 +434,14 @@ def study_robustness(fmus: FmuBundle, out: Path, client: Any, quick: bool = Fals
     stop = 9.0 if quick else 12.0
     designed = designed_energy_rate(PAPER, (delta,) * 3, (l,) * 3)
     base = _paper_controller(delta, l, observer_nx=OBS_NX)
-    lab = {"designed_rate": designed}
+    # on the undamped plate the nominal loop itself grows after the transient (study 1), which hides every
+    # perturbation; with Kelvin-Voigt damping 0.01 the nominal loop decays, so perturbations show
+    plant = {"damping": ROBUSTNESS_DAMPING}
+    lab = {"designed_rate": designed, "damping": ROBUSTNESS_DAMPING}
 
     def case(name: str, kind: str, value: Any, controller: dict | None = None, step: float = 1e-3,
              options: CaseOptions | None = None) -> Case:
-        return Case(name, controller={**base, **(controller or {})}, stop=stop, step=step,
+        return Case(name, plant=plant, controller={**base, **(controller or {})}, stop=stop, step=step,
                     options=options or CaseOptions(early_fit=EARLY), labels={"kind": kind, "value": value, **lab})
 
     factors = (0.75, 1.25) if quick else (0.75, 0.9, 1.1, 1.25)
@@ -444,11 +454,12 @@ def study_robustness(fmus: FmuBundle, out: Path, client: Any, quick: bool = Fals
         # the paper's theta and xi are small; the same mismatch near the kernel limit, at U = 300 m/s of
         # Table 2 (xi = 5.0, theta = 0.0168), where the modal model still delivers the design
         p3 = flow_parameters(300.0)
-        fast = {"theta": p3.theta, "xi": p3.xi}
+        fast = {"theta": p3.theta, "xi": p3.xi, "damping": ROBUSTNESS_DAMPING}
         for nm, ctl in [("U=300 nominal", {}), ("U=300 theta x0.75", {"theta": 0.75 * p3.theta}),
                         ("U=300 theta x1.25", {"theta": 1.25 * p3.theta}), ("U=300 xi x0.75", {"xi": 0.75 * p3.xi}),
                         ("U=300 xi x1.25", {"xi": 1.25 * p3.xi})]:
-            c = case(nm, "design / plant at U = 300 m/s", nm.split()[-1], {**fast, **ctl})
+            c = case(nm, "design / plant at U = 300 m/s", nm.split()[-1],
+                     {"theta": p3.theta, "xi": p3.xi, **ctl})
             cases.append(Case(c.name, plant=fast, controller=c.controller, stop=stop, options=c.options,
                               labels=c.labels))
     for s in ((1e-2,) if quick else (1e-3, 1e-2, 1e-1)):
@@ -469,7 +480,8 @@ def study_robustness(fmus: FmuBundle, out: Path, client: Any, quick: bool = Fals
     rows = rows + sat_rows
     for r in rows:
         r["measured_over_designed"] = _num(r.get("decay_rate")) / designed
-    cols = ["name", "kind", "value", "designed_rate", "early_decay_rate", "decay_rate", "measured_over_designed",
+    cols = ["name", "kind", "value", "damping", "designed_rate", "early_decay_rate", "decay_rate",
+            "measured_over_designed",
             "fit_t_start",
             "fit_t_end", "energy_ratio", "energy_max_ratio", "peak_U1", "peak_U2", "peak_U3", "sat_U1", "sat_U2",
             "sat_U3", "status", "error", "wall_s"]
@@ -485,7 +497,7 @@ def study_robustness(fmus: FmuBundle, out: Path, client: Any, quick: bool = Fals
     ax.set_xticks(range(len(rows)))
     ax.set_xticklabels(names, rotation=60, ha="right", fontsize=8)
     ax.set_ylabel("energy decay rate [1/s] (red: diverged/failed/not decaying)")
-    ax.set_title(f"Robustness, delta = {delta:g}, observer gains {l:g}")
+    ax.set_title(f"Robustness, delta = {delta:g}, observer gains {l:g}, plate damping {ROBUSTNESS_DAMPING:g}")
     ax.legend()
     ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()

@@ -402,12 +402,14 @@ def case_metrics(case: Case, result: CosimResult) -> dict[str, Any]:
     row["energy_max_ratio"] = float(np.nanmax(E) / E0) if E.size and E0 > 0 else float("nan")
     row["t_end"] = float(t[-1]) if t.size else 0.0
     t0, t1 = case.fit_window()
-    fit = _fit(t, E, t0, t1, case.options.energy_floor * E0) if finite and E0 > 0 else _fit(t[:0], E[:0], t0, t1, 0)
+    fit = (_fit(t, E, t0, t1, case.options.energy_floor * E0) if finite and E0 > 0
+           else _fit(t[:0], E[:0], t0, t1, 0))
     row.update({"decay_rate": fit["rate"], "fit_t_start": fit["t_start"], "fit_t_end": fit["t_end"],
                 "fit_efolds": fit["efolds"], "fit_points": fit["points"], "fit_note": fit["note"]})
     if case.options.early_fit is not None:
         a, b = case.options.early_fit
-        ef = _fit(t, E, a, min(b, t1), case.options.energy_floor * E0) if finite and E0 > 0 else _fit(t[:0], E[:0], a, b, 0)
+        ef = (_fit(t, E, a, min(b, t1), case.options.energy_floor * E0) if finite and E0 > 0
+              else _fit(t[:0], E[:0], a, b, 0))
         row.update({"early_decay_rate": ef["rate"], "early_fit_t_start": ef["t_start"],
                     "early_fit_t_end": ef["t_end"]})
     for c in LOADS:
