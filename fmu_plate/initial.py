@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .parameters import ParameterError, PlateParameters, check_mode
+from .parameters import ParameterError, PlateParameters, check_finite, check_mode
 
 __all__ = [
     "ModalInitialValues",
@@ -64,14 +64,7 @@ class ModalInitialValues:
 
     def __post_init__(self) -> None:
         for name in ("x1", "x2", "x3", "riemann_amplitude"):
-            value = getattr(self, name)
-            try:
-                v = float(value)
-            except (TypeError, ValueError) as exc:
-                raise ParameterError(f"{name} = {value!r} is not a number") from exc
-            if not math.isfinite(v):
-                raise ParameterError(f"{name} = {v!r} must be finite")
-            object.__setattr__(self, name, v)
+            object.__setattr__(self, name, check_finite(name, getattr(self, name)))
 
 
 @dataclass(frozen=True)

@@ -17,14 +17,15 @@ import numbers
 from dataclasses import dataclass, fields
 from typing import Callable
 
-__all__ = ["PlateParameters", "PhysicalPlate", "ParameterError", "check_mode", "check_positive"]
+__all__ = ["PlateParameters", "PhysicalPlate", "ParameterError", "check_finite", "check_mode", "check_positive"]
 
 
 class ParameterError(ValueError):
     """A parameter set that the model or the design cannot use."""
 
 
-def _check_finite(name: str, value: float) -> float:
+def check_finite(name: str, value: object) -> float:
+    """``float(value)`` if it is a finite number, else a ParameterError naming it."""
     if isinstance(value, bool):
         raise ParameterError(f"{name} = {value!r} is not a number")
     try:
@@ -38,7 +39,7 @@ def _check_finite(name: str, value: float) -> float:
 
 def check_positive(name: str, value: object, why: str = "") -> float:
     """``float(value)`` if it is a finite number > 0, else a ParameterError naming it and the rule."""
-    v = _check_finite(name, value)
+    v = check_finite(name, value)
     if v <= 0.0:
         raise ParameterError(f"{name} = {v!r} must be > 0" + (f": {why}" if why else ""))
     return v
@@ -86,7 +87,7 @@ class PlateParameters:
         for name in ("eps", "mu1", "mu2", "a", "L"):
             object.__setattr__(self, name, check_positive(name, getattr(self, name)))
         for name in ("theta", "xi"):
-            v = _check_finite(name, getattr(self, name))
+            v = check_finite(name, getattr(self, name))
             if v < 0.0:
                 raise ParameterError(
                     f"{name} = {v!r} must be >= 0 (piston theory gives a non-negative coefficient)"
