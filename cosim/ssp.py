@@ -48,7 +48,12 @@ importer, all read from ``fmpy/ssp/simulation.py``:
   here are labelled with the end of the step;
 - it exchanges each connector with its own ``fmi2GetReal``/``fmi2SetReal`` call
   (about 900 calls a step here, against 4 in the master) and reads the energy
-  outputs at every step.
+  outputs at every step: 25 to 35 ms a step, about 5 minutes for the paper's 10 s.
+
+Compare its results with the master run with ``ordering="jacobi"``. The closed loop
+is sensitive to the one-step delay between the orderings: at t = 10 s the plant
+energy of the Jacobi and the Gauss-Seidel runs differ by far more than 1 %
+(``benchmarks/endurance.py --only ssp`` measures both).
 """
 from __future__ import annotations
 
