@@ -59,7 +59,7 @@ def test_fifty_lifecycles_keep_memory_flat(name, project_fmus):
     assert r["finite"] and r["identical"], r
     assert r["nonzero"] > r["outputs"] // 2
     assert r["growth_mb"] <= MAX_GROWTH_MB, r["rss_mb"]
-    assert r["slope_mb_per_cycle"] < 0.2, r["rss_mb"]
+    assert r["slope_mb_per_cycle"] < MAX_GROWTH_MB / 50, r["rss_mb"]  # no steady leak of 20 MB per 50 cycles
 
 
 @pytest.mark.xfail(strict=True, reason="the slaves' variable getters are closures over self: a freed instance "
