@@ -35,9 +35,10 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tests"))
 
 from fmu_plate.parameters import PlateParameters  # noqa: E402
+from fmu_plate.fmu_config import EDGE_MEASUREMENTS  # noqa: E402
 from fmu_plate.plate2d import PlateGrid, PlateModel  # noqa: E402
 
-EDGE = ("w", "w_t", "w_x", "alpha", "alpha_t", "alpha_x", "beta", "beta_t", "beta_x")
+EDGE = EDGE_MEASUREMENTS
 LABELS = [f"w_{n}" for n in (1, 2, 3)] + [f"alpha_{n}" for n in (1, 2, 3)] + [f"beta_{n}" for n in (0, 1, 2, 3)]
 FAMILIES = {"w": slice(0, 3), "alpha": slice(3, 6), "beta": slice(6, 10)}
 

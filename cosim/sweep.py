@@ -80,6 +80,7 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 import numpy as np
 
 from fmu_controller.decay import fit_decay_rate
+from fmu_plate.fmu_config import EDGE_MEASUREMENTS
 from .master import CosimError, CosimResult, CoSimulation, run_cosimulation
 
 __all__ = [
@@ -99,7 +100,7 @@ __all__ = [
 PLANT = "ElasticPlate"
 CONTROLLER = "PlateController"
 #: Free-edge measurement families, in the controller's order.
-MEASUREMENTS = ("w", "w_t", "w_x", "alpha", "alpha_t", "alpha_x", "beta", "beta_t", "beta_x")
+MEASUREMENTS = EDGE_MEASUREMENTS
 LOADS = ("U1", "U2", "U3")
 
 

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from fmu_plate.parameters import ParameterError, PlateParameters
+from fmu_plate.fmu_config import EDGE_MEASUREMENTS
 
 from .kernels import StateFeedbackDesign, feedback_gains
 from .observer import MeasurementError, ModalObserver
@@ -41,7 +42,7 @@ from .state_feedback import StateFeedbackLaw
 __all__ = ["ControllerSettings", "PlateControllerCore", "MEASUREMENTS", "MeasurementError"]
 
 #: Names (and order) of the station measurements, as the plant outputs them.
-MEASUREMENTS = ("w", "w_t", "w_x", "alpha", "alpha_t", "alpha_x", "beta", "beta_t", "beta_x")
+MEASUREMENTS = EDGE_MEASUREMENTS
 
 
 @dataclass(frozen=True)

@@ -15,9 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["BuildConfig", "CONFIG_NAME", "load_build_config", "station_grid", "field_x_grid"]
+__all__ = ["BuildConfig", "CONFIG_NAME", "EDGE_MEASUREMENTS", "load_build_config", "station_grid", "field_x_grid"]
 
 CONFIG_NAME = "build_config.json"
+
+#: The nine free-edge measurements, in this order: the plant's outputs and the
+#: controller's inputs ``<name>[j]`` (the interface contract between the FMUs).
+EDGE_MEASUREMENTS = ("w", "w_t", "w_x", "alpha", "alpha_t", "alpha_x", "beta", "beta_t", "beta_x")
 
 
 @dataclass(frozen=True)

@@ -77,6 +77,7 @@ from .initial import (
     paper_modal_initial_state,
 )
 from .parameters import ParameterError, PlateParameters
+from .fmu_config import EDGE_MEASUREMENTS
 
 __all__ = [
     "PlateGrid",
@@ -611,7 +612,7 @@ class EdgeOutputs:
     beta_t: np.ndarray
     beta_x: np.ndarray
 
-    NAMES = ("w", "w_t", "w_x", "alpha", "alpha_t", "alpha_x", "beta", "beta_t", "beta_x")
+    NAMES = EDGE_MEASUREMENTS
 
     def as_array(self) -> np.ndarray:
         """Stack in :attr:`NAMES` order, shape (9, Ns)."""

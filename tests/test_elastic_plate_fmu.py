@@ -33,11 +33,12 @@ from fmpy.validation import validate_fmu
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from conftest_plate import build_elastic_plate_fmu  # noqa: E402
+from fmu_plate.fmu_config import EDGE_MEASUREMENTS  # noqa: E402
 
 NS = 37
 NXF = 5
 SMALL = {"nx": 2, "x_order": 2, "ny_per_station": 1}
-EDGE = ("w", "w_t", "w_x", "alpha", "alpha_t", "alpha_x", "beta", "beta_t", "beta_x")
+EDGE = EDGE_MEASUREMENTS
 
 
 @pytest.fixture(scope="module")

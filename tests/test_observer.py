@@ -20,6 +20,7 @@ from fmu_controller.output_feedback import OutputFeedback
 from fmu_controller.riemann import RiemannModel
 from fmu_controller.state_feedback import StateFeedbackLaw
 from fmu_plate import PlateParameters
+from fmu_plate.fmu_config import EDGE_MEASUREMENTS
 from fmu_plate.parameters import ParameterError
 
 P = PlateParameters()
@@ -80,7 +81,7 @@ def test_reconstruction_of_physical_fields(cache):
     Zp, Yp, Xp = plant.unpack(s)
     for fp, fh in ((plant.to_fields(s), obs.fields()),
                    (plant.model.to_physical(plant.x, Zp, Yp, Xp), obs.fields(primitive="trapezoid"))):
-        for name in ("w", "w_t", "w_x", "alpha", "alpha_t", "alpha_x", "beta", "beta_t", "beta_x"):
+        for name in EDGE_MEASUREMENTS:
             a, b = getattr(fp, name), getattr(fh, name)
             scale = math.sqrt((a**2) @ w)
             assert math.sqrt(((a - b)**2) @ w) <= 1e-3 * scale, name      # measured <= 4e-4
