@@ -40,7 +40,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import scipy.linalg as sla
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -107,14 +106,7 @@ def closed_loop(params_plant, params_design, n, delta, l, nx, plant_nx, cache, g
     of = OutputFeedback.from_law(obs, StateFeedbackLaw(g, obs.x))
     plant = RiemannPlant(RiemannModel(params_plant, n), nx=plant_nx, input="physical")
     A = of.closed_loop(plant)
-    z = np.concatenate([paper_initial_state(plant.model, plant_nx), np.zeros(obs.n_state)])
-    Ph = sla.expm(A * dt)
-    ns = int(round(t_end / dt))
-    X = np.empty((ns + 1, 3))
-    for k in range(ns + 1):
-        X[k] = z[plant.sl_X]
-        z = Ph @ z
-    t = np.arange(ns + 1) * dt
+    t, X = of.closed_loop_X(plant, t_end, dt, A=A)
     # Xh feeds nothing (the law uses the measured X): its eigenvalues -L_i lambda_i are left out
     keep = np.ones(A.shape[0], bool)
     keep[plant.n_state + np.arange(obs.n_state)[obs.sl_X]] = False

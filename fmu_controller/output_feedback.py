@@ -19,6 +19,7 @@ The quadrature weights ``Kz, Ky (3, 3, nx+1)`` and ``Kx = Phi(1)`` come from
 from __future__ import annotations
 
 import numpy as np
+import scipy.linalg as sla
 
 from fmu_plate.parameters import ParameterError
 
@@ -173,3 +174,22 @@ class OutputFeedback:
         A[npl:, :npl] = By @ Cy + BU @ self.Gy @ Cy
         A[npl:, npl:] = ob.A + BU @ self.Gs
         return A
+
+    def closed_loop_X(self, plant, t_end: float, dt: float = 0.02, A: np.ndarray | None = None
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """``X(t)`` of the continuous closed loop from the paper's plant state and a zero observer.
+
+        Sampled every ``dt`` up to ``t_end`` with the exact propagator of
+        :meth:`closed_loop` (pass it as ``A`` if already built).
+        """
+        from .modal_sim import paper_initial_state
+
+        A = self.closed_loop(plant) if A is None else A
+        z = np.concatenate([paper_initial_state(plant.model, plant.nx), np.zeros(self.observer.n_state)])
+        Ph = sla.expm(A * dt)
+        ns = int(round(t_end / dt))
+        X = np.empty((ns + 1, 3))
+        for k in range(ns + 1):
+            X[k] = z[plant.sl_X]
+            z = Ph @ z
+        return np.arange(ns + 1) * dt, X

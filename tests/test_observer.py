@@ -10,7 +10,6 @@ import math
 
 import numpy as np
 import pytest
-import scipy.linalg as sla
 
 from fmu_controller.kernels import StateFeedbackDesign, feedback_gains
 from fmu_controller.modal_sim import RiemannPlant, paper_initial_state
@@ -164,23 +163,11 @@ def _output_feedback(n, delta, l, cache, gains_cache, design_params=P):
     return OutputFeedback.from_law(obs, StateFeedbackLaw(g, obs.x))
 
 
-def _closed_loop_X(of, plant, t_end, dt=0.02):
-    A = of.closed_loop(plant)
-    z = np.concatenate([paper_initial_state(plant.model, plant.nx), np.zeros(of.observer.n_state)])
-    Ph = sla.expm(A * dt)
-    ns = int(round(t_end / dt))
-    X = np.empty((ns + 1, 3))
-    for k in range(ns + 1):
-        X[k] = z[plant.sl_X]
-        z = Ph @ z
-    return np.arange(ns + 1) * dt, X
-
-
 @pytest.mark.parametrize("n", [0, 1, 2, 3])
 def test_output_feedback_decay(n, cache, gains_cache):
     """delta = (2, 2, 2), l = (20, 20, 20): after 3.5 sqrt(eps) every x_i decays at 2 within 10 %."""
     of = _output_feedback(n, (2.0, 2.0, 2.0), 20.0, cache, gains_cache)
-    t, X = _closed_loop_X(of, _plant(n), 14.0)
+    t, X = of.closed_loop_X(_plant(n), 14.0)
     sel = t >= 3.5 * SE
     rates = [-np.polyfit(t[sel], np.log(np.abs(X[sel, i])), 1)[0] for i in range(3)]
     np.testing.assert_allclose(rates, 2.0, rtol=0.10)      # measured within 0.2 %
@@ -191,7 +178,7 @@ def test_sampled_loop_matches_continuous(cache, gains_cache):
     n, dt = 1, 0.002
     of = _output_feedback(n, (2.0, 2.0, 2.0), 20.0, cache, gains_cache)
     plant = _plant(n)
-    t_ref, X_ref = _closed_loop_X(of, plant, 6.0, dt=0.2)
+    t_ref, X_ref = of.closed_loop_X(plant, 6.0, dt=0.2)
     of.observer.discretize(dt)
     of.observer.reset()
     s = paper_initial_state(plant.model, NX)
