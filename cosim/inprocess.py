@@ -85,7 +85,6 @@ def run_inprocess(
     t_init = _time.perf_counter() - t0
     state = plant.initial_state(ic_scale)
     n_steps = int(round(stop / step))
-    rec = list(range(0, n_steps + 1, record_every))
     T, E, Eh, edge_log, load_log = [], [], [], [], []
 
     def record(k: int, y: np.ndarray, u: np.ndarray) -> None:
@@ -111,5 +110,5 @@ def run_inprocess(
         time=np.array(T), energy=np.array(E), energy_hat=np.array(Eh), edge=np.array(edge_log),
         loads=np.array(load_log),
         info={"init_s": t_init, "loop_s": wall, "us_per_step": wall / max(n_steps, 1) * 1e6,
-              "recorded": rec[: len(T)] and len(T)},
+              "recorded": len(T)},
     )
