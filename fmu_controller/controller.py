@@ -39,10 +39,27 @@ from .output_feedback import OutputFeedback
 from .projection import StationTransform
 from .state_feedback import StateFeedbackLaw
 
-__all__ = ["ControllerSettings", "PlateControllerCore", "MEASUREMENTS", "MeasurementError"]
+__all__ = ["ControllerSettings", "PlateControllerCore", "MEASUREMENTS", "MeasurementError", "plate_energy"]
 
 #: Names (and order) of the station measurements, as the plant outputs them.
 MEASUREMENTS = EDGE_MEASUREMENTS
+
+
+def plate_energy(fields: "list", L: float) -> float:
+    """``Omega_a`` of the plate whose mode ``n`` is ``fields[n]`` (ModalFields), by Parseval.
+
+    ``w, alpha`` are sine series (no n = 0 part), ``beta`` a cosine series; over
+    (0, L) ``sin^2`` and ``cos^2`` integrate to ``L/2`` and the mean to ``L``. The
+    H1 norms include the y-derivatives, ``k^2`` times the modal values.
+    """
+    total = 0.0
+    for n, f in enumerate(fields):
+        k2 = (n * np.pi / L) ** 2
+        sin_part = (1 + k2) * (f.w**2 + f.alpha**2) + f.w_x**2 + f.alpha_x**2 + f.w_t**2 + f.alpha_t**2
+        cos_part = (1 + k2) * f.beta**2 + f.beta_x**2 + f.beta_t**2
+        w_sin, w_cos = (0.0, L) if n == 0 else (L / 2, L / 2)
+        total += w_sin * np.trapezoid(sin_part, f.x) + w_cos * np.trapezoid(cos_part, f.x)
+    return float(total)
 
 
 @dataclass(frozen=True)
@@ -136,11 +153,6 @@ class PlateControllerCore:
             law = StateFeedbackLaw(feedback_gains(p, n, sf, dx=s.kernel_dx, cache_dir=cache_dir), ob.x)
             self.modes.append(OutputFeedback.from_law(ob, law))
         self.x_field = np.linspace(0.0, 1.0, s.field_rows)
-        k = np.arange(s.N + 1) * np.pi / p.L
-        # Parseval weights of sin^2 (n >= 1) and cos^2 over (0, L): L/2, and L for the mean
-        self._w_sin = np.where(np.arange(s.N + 1) == 0, 0.0, p.L / 2)
-        self._w_cos = np.where(np.arange(s.N + 1) == 0, p.L, p.L / 2)
-        self._k2 = k**2
         self._build_maps()
         self.reset()
 
@@ -293,14 +305,5 @@ class PlateControllerCore:
                          tr.synthesize_cosine(coef[2])])
 
     def estimated_energy(self) -> float:
-        """``Omega_a`` of the estimate (Corollary 1), by Parseval over the modes.
-
-        The H1 norms include the y-derivatives, ``k^2`` times the modal values.
-        """
-        total = 0.0
-        for n, f in enumerate(self.modal_fields()):
-            k2 = self._k2[n]
-            sin_part = ((1 + k2) * (f.w**2 + f.alpha**2) + f.w_x**2 + f.alpha_x**2 + f.w_t**2 + f.alpha_t**2)
-            cos_part = (1 + k2) * f.beta**2 + f.beta_x**2 + f.beta_t**2
-            total += self._w_sin[n] * np.trapezoid(sin_part, f.x) + self._w_cos[n] * np.trapezoid(cos_part, f.x)
-        return float(total)
+        """``Omega_a`` of the estimate (Corollary 1), by Parseval over the modes."""
+        return plate_energy(self.modal_fields(), self.settings.params.L)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fmu_controller.controller import plate_energy
 from fmu_controller.modal_sim import RiemannPlant, paper_initial_state
 from fmu_controller.riemann import RiemannModel
 from fmu_plate import PlateParameters
@@ -72,19 +73,9 @@ def test_difference_falls_under_refinement(modal_reference):
 
 
 def _modal_energy(fields_n: dict) -> np.ndarray:
-    """Omega_a of the modal state by Parseval (L/2 for sin^2 and cos^2, L for the mean; k^2 terms)."""
-    E = 0.0
-    for n in MODES:
-        k2 = P.wavenumber(n) ** 2
-        e = []
-        for f in fields_n[n][1]:
-            sin_part = (1 + k2) * (f.w**2 + f.alpha**2) + f.w_x**2 + f.alpha_x**2 + f.w_t**2 + f.alpha_t**2
-            cos_part = (1 + k2) * f.beta**2 + f.beta_x**2 + f.beta_t**2
-            ws = 0.0 if n == 0 else P.L / 2   # w_0 = alpha_0 = 0 in the plate
-            wc = P.L if n == 0 else P.L / 2
-            e.append(ws * np.trapezoid(sin_part, f.x) + wc * np.trapezoid(cos_part, f.x))
-        E = E + np.array(e)
-    return E
+    """Omega_a of the modal states at each sample (Parseval, the controller's formula)."""
+    steps = len(fields_n[0][1])
+    return np.array([plate_energy([fields_n[n][1][k] for n in MODES], P.L) for k in range(steps)])
 
 
 @pytest.mark.slow
