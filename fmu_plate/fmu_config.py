@@ -15,13 +15,18 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["BuildConfig", "CONFIG_NAME", "EDGE_MEASUREMENTS", "load_build_config", "station_grid", "field_x_grid"]
+__all__ = ["BuildConfig", "CONFIG_NAME", "EDGE_MEASUREMENTS", "ACTUATED_EDGE_MEASUREMENTS", "load_build_config", "station_grid", "field_x_grid"]
 
 CONFIG_NAME = "build_config.json"
 
 #: The nine free-edge measurements, in this order: the plant's outputs and the
 #: controller's inputs ``<name>[j]`` (the interface contract between the FMUs).
 EDGE_MEASUREMENTS = ("w", "w_t", "w_x", "alpha", "alpha_t", "alpha_x", "beta", "beta_t", "beta_x")
+
+#: The six measurements at the actuated edge x = 1, in this order: the plant's
+#: outputs and the controller's inputs ``<name>[j]`` (used by the collocated
+#: controller, ``docs/collocated.md``).
+ACTUATED_EDGE_MEASUREMENTS = ("act_w", "act_w_t", "act_alpha", "act_alpha_t", "act_beta", "act_beta_t")
 
 
 @dataclass(frozen=True)
