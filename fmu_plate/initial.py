@@ -20,6 +20,11 @@ The paper's Appendix E (``convert``) lacks the 1/2 in the w line; ``eq:w1`` and
 the above have it (NOTES section 3, item 5). The integrals are evaluated in
 closed form, so the profiles are exact at any x.
 
+The module also defines the smooth, compatible initial state
+(:func:`smooth_initial_fields`) and :class:`InitialStateSpec`, which says which
+initial state a plant starts from; ``docs/plate_initial_state.md`` explains why
+the paper's state is hard for a finite grid and measures the remedy.
+
 Nothing here imports pythonfmu; the controller side can reuse the functions.
 """
 from __future__ import annotations
@@ -35,8 +40,12 @@ __all__ = [
     "ModalInitialValues",
     "ModalProfiles",
     "paper_modal_initial_state",
+    "smooth_initial_fields",
+    "InitialStateSpec",
     "PAPER_W_MODES",
     "PAPER_BETA_MODES",
+    "SMOOTH_AMPLITUDE",
+    "IC_FILTER_CUTOFF",
 ]
 
 #: Fourier modes of w and alpha in the paper's initial state (sin(0) = 0 removes n = 0).
@@ -161,3 +170,110 @@ def paper_modal_initial_state(
         beta_x=scale * beta_x,
         beta_t=zero.copy(),
     )
+
+
+# =========================================================================== the smooth, compatible state
+#: Peak rotation alpha of the smooth, compatible initial state (rad, before ic_scale).
+SMOOTH_AMPLITUDE = 0.02
+
+#: Default cutoff of the initial-state filter, as a fraction of the grid's
+#: x-resolution ``pi nx x_order``: eigenmodes whose x-wavenumber exceeds it are
+#: dropped from the initial state. Chosen by measurement in
+#: ``docs/plate_initial_state.md``: above it lie the grid's spurious (outlier)
+#: branches, whose frequencies are off by 30 % or more.
+IC_FILTER_CUTOFF = 0.9
+
+
+def smooth_initial_fields(
+    x: np.ndarray, y: np.ndarray, L: float, scale: float = 1.0, amplitude: float = SMOOTH_AMPLITUDE
+) -> dict[str, np.ndarray]:
+    """The smooth initial state that satisfies every boundary condition, on a grid.
+
+    With ``A = scale * amplitude``::
+
+        alpha = A cos(pi x) sin(pi y/L)
+        w     = (A/pi) sin(pi x) sin(pi y/L) + A sin(pi y/L)
+        beta  = -(A/L) sin(pi x) cos(pi y/L)
+
+    and zero velocities. Then ``w_x = alpha`` and ``beta_x = -alpha_y``
+    everywhere, ``alpha_x = 0`` on x = 0 and x = 1 (the free edge and the actuated
+    edge with U = 0), ``w = alpha = 0`` and ``beta_y = 0`` on y = 0, L. Unlike the
+    paper's state it launches no derivative jumps from the edges, so a finite
+    grid resolves it (``docs/plate_initial_state.md``).
+
+    Parameters
+    ----------
+    x, y : array_like, 1-D
+        Points in x (in [0, 1]) and in y (in [0, L]).
+    L : float
+        Span (> 0).
+    scale : float
+        Multiplies every field (``ic_scale``; 0 gives rest).
+    amplitude : float
+        ``A`` before scaling.
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``w, alpha, beta, w_t, alpha_t, beta_t``, each of shape ``(len(x), len(y))``;
+        w and alpha are exactly zero where ``y`` is 0 or L.
+    """
+    A = check_finite("ic_scale", scale) * check_finite("amplitude", amplitude)
+    L = check_finite("L", L)
+    if L <= 0.0:
+        raise ParameterError(f"L = {L!r} must be > 0")
+    x = np.atleast_1d(np.asarray(x, dtype=float))
+    y = np.atleast_1d(np.asarray(y, dtype=float))
+    if x.ndim != 1 or y.ndim != 1 or not (np.isfinite(x).all() and np.isfinite(y).all()):
+        raise ParameterError("x and y must be finite 1-D arrays")
+    sx, cx = np.sin(math.pi * x), np.cos(math.pi * x)
+    sy, cy = np.sin(math.pi * y / L), np.cos(math.pi * y / L)
+    sy[(y == 0.0) | (y == L)] = 0.0  # exact zeros on the Dirichlet edges
+    zero = np.zeros((x.size, y.size))
+    return {
+        "w": A * np.outer(sx / math.pi + 1.0, sy),
+        "alpha": A * np.outer(cx, sy),
+        "beta": -(A / L) * np.outer(sx, cy),
+        "w_t": zero,
+        "alpha_t": zero.copy(),
+        "beta_t": zero.copy(),
+    }
+
+
+@dataclass(frozen=True)
+class InitialStateSpec:
+    """Which initial state a plate starts from (the plant's ``ic_*`` parameters).
+
+    Parameters
+    ----------
+    scale : float
+        ``ic_scale``: multiplies the state (finite; 0 starts from rest).
+    smooth : bool
+        ``ic_smooth``: the smooth, compatible state of :func:`smooth_initial_fields`
+        instead of the paper's (:func:`paper_modal_initial_state`).
+    filter_cutoff : float or None
+        ``ic_filter``: if given, the eigenmodes whose x-wavenumber exceeds
+        ``filter_cutoff * pi * nx * x_order`` are removed from the initial state
+        (:meth:`fmu_plate.plate2d.PlateModel.filter_state`); None keeps the state
+        as sampled (the paper's, reproducible). In (0, 2].
+    values : ModalInitialValues, optional
+        The paper state's per-mode values; ignored when ``smooth``.
+    """
+
+    scale: float = 1.0
+    smooth: bool = False
+    filter_cutoff: float | None = None
+    values: ModalInitialValues | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "scale", check_finite("ic_scale", self.scale))
+        if not isinstance(self.smooth, (bool, np.bool_)):
+            raise ParameterError(f"ic_smooth = {self.smooth!r} must be a Boolean")
+        object.__setattr__(self, "smooth", bool(self.smooth))
+        if self.filter_cutoff is not None:
+            c = check_finite("ic_filter cutoff", self.filter_cutoff)
+            if not 0.0 < c <= 2.0:
+                raise ParameterError(f"ic_filter cutoff = {c!r} must be in (0, 2] (fraction of pi nx x_order)")
+            object.__setattr__(self, "filter_cutoff", c)
+        if self.values is not None and not isinstance(self.values, ModalInitialValues):
+            raise ParameterError(f"values must be ModalInitialValues, got {type(self.values).__name__}")

@@ -73,11 +73,13 @@ import scipy.sparse as sp
 from .initial import (
     PAPER_BETA_MODES,
     PAPER_W_MODES,
+    InitialStateSpec,
     ModalInitialValues,
     paper_modal_initial_state,
+    smooth_initial_fields,
 )
 from .parameters import ParameterError, PlateParameters
-from .fmu_config import EDGE_MEASUREMENTS
+from .fmu_config import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS
 
 __all__ = [
     "PlateGrid",
@@ -835,18 +837,21 @@ class PlateModel:
             wgt = np.where(lam.imag > 0.0, 2.0, 1.0)[keep]
             gain = Vinv[keep][:, n:] @ sla.cho_solve(cf, B)
             rows = np.arange(2 * N) if n == N else np.concatenate([np.arange(2 * n1, N), N + np.arange(2 * n1, N)])
-            decomp.append((n, rows, lam[keep], V[:, keep] * wgt, Vinv[keep], gain, M, Kc))
+            kx = self._mode_wavenumbers(V[:n, keep], n // n1)
+            decomp.append((n, rows, lam[keep], V[:, keep] * wgt, Vinv[keep], gain, M, Kc, kx))
         mmax = max(d[2].size for d in decomp)
         lam_all = np.zeros((nb, mmax), complex)  # padding: lam = 0, zero gain, zero state
         gain_all = np.zeros((nb, mmax, 3), complex)
+        kx_all = np.zeros((nb, mmax))
         V_all = np.zeros((nb, 2 * N, mmax), complex)
         Vinv_all = np.zeros((nb, mmax, 2 * N), complex)
         mu, kap, sig = (s[kidx] for s in _y_symbols(ny, p.L))
         Mx, Kx = self.xel.M, self.xel.K
         gram_o, gram_h = [], []
-        for b, (n, rows, lam, V, Vinv, gain, M, Kc) in enumerate(decomp):
+        for b, (n, rows, lam, V, Vinv, gain, M, Kc, kx) in enumerate(decomp):
             m = lam.size
             lam_all[b, :m] = lam
+            kx_all[b, :m] = kx
             gain_all[b, :m] = gain
             V_all[b][np.ix_(rows, np.arange(m))] = V
             Vinv_all[b][np.ix_(np.arange(m), rows)] = Vinv
@@ -866,6 +871,7 @@ class PlateModel:
             gram_o.append(sp.csr_matrix(Go))
             gram_h.append(sp.csr_matrix(Gh))
         self._lam = lam_all
+        self._kx = kx_all
         self._gain = gain_all
         self._Vinv = Vinv_all
         self._V_re = _re_rows(V_all)  # reconstruction q, v = Re(V z), as a real product
@@ -898,9 +904,31 @@ class PlateModel:
         if not self._all_blocks:
             rest = np.setdiff1d(np.arange(ny + 1), kidx)
             self._T_rest = np.concatenate([T_sin[rest], T_cos[rest]])
-        # free-edge rows in the padded layout: q_w, v_w, q_a, v_a, q_b, v_b at x = 0
-        edge_rows = np.array([0, N, n1, N + n1, 2 * n1, N + 2 * n1])
+        # edge rows in the padded layout: q_w, v_w, q_a, v_a, q_b, v_b at x = 0 (free
+        # edge), then the same at x = 1 (actuated edge), so that one product gives both
+        at_node = np.array([0, N, n1, N + n1, 2 * n1, N + 2 * n1])
+        edge_rows = np.concatenate([at_node, at_node + n1 - 1])
         self._C_edge = np.ascontiguousarray(self._V_re[:, edge_rows, :])
+
+    def _mode_wavenumbers(self, Q: np.ndarray, n_fields: int) -> np.ndarray:
+        """x-wavenumber of each eigenmode (columns of the position part ``Q``).
+
+        ``kx^2 = sum_f m_f q_f^H K_x q_f / sum_f m_f q_f^H M_x q_f`` over the fields
+        f (w, alpha, beta, or beta alone) with the inertias ``m_f = a, mu1, mu2``:
+        the Rayleigh quotient of d/dx weighted as the kinetic energy. A resolved
+        mode with m half-waves in x has ``kx ~ m pi``; the grid represents up to
+        about ``pi nx x_order`` (``docs/plate_initial_state.md``).
+        """
+        p, n1 = self.params, self._n1
+        Mx, Kx = self.xel.M, self.xel.K
+        inertia = (p.a, p.mu1, p.mu2)[3 - n_fields :]
+        num = np.zeros(Q.shape[1])
+        den = np.zeros(Q.shape[1])
+        for f, m_f in enumerate(inertia):
+            q = Q[f * n1 : (f + 1) * n1]
+            num += m_f * np.einsum("im,ij,jm->m", q.conj(), Kx, q).real
+            den += m_f * np.einsum("im,ij,jm->m", q.conj(), Mx, q).real
+        return np.sqrt(np.maximum(num, 0.0) / den)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -917,6 +945,36 @@ class PlateModel:
     def eigenvalues(self) -> list[np.ndarray]:
         """Eigenvalues of each built block's generator, one of each conjugate pair (1/s)."""
         return [self._lam[b, :m].copy() for b, m in enumerate(self._n_modes)]
+
+    @property
+    def mode_wavenumbers(self) -> list[np.ndarray]:
+        """x-wavenumber of each block's eigenmodes, aligned with :attr:`eigenvalues`.
+
+        The kinetic-energy weighted Rayleigh quotient of d/dx (see
+        ``docs/plate_initial_state.md``); about ``m pi`` for a resolved mode with m
+        half-waves in x.
+        """
+        return [self._kx[b, :m].copy() for b, m in enumerate(self._n_modes)]
+
+    @property
+    def x_resolution(self) -> float:
+        """``pi nx x_order``: the largest x-wavenumber the x nodes can carry."""
+        return math.pi * self.grid.nx * self.grid.x_order
+
+    def resolved_modes(self, cutoff: float) -> np.ndarray:
+        """Mask ``(n_blocks, n_modes)`` of the modes with ``kx <= cutoff * x_resolution``."""
+        cutoff = InitialStateSpec(filter_cutoff=cutoff).filter_cutoff
+        return self._kx <= cutoff * self.x_resolution
+
+    def filter_state(self, state: PlateState, cutoff: float) -> PlateState:
+        """The state without its eigenmodes above ``cutoff`` times the x-resolution.
+
+        The modes are exactly decoupled, so the coordinates that are kept evolve
+        as before: only the dropped content changes (``docs/plate_initial_state.md``).
+        """
+        if state.z.shape != self._lam.shape:
+            raise PlateInputError(f"state has shape {state.z.shape}, expected {self._lam.shape}")
+        return PlateState(state.t, np.where(self.resolved_modes(cutoff), state.z, 0.0))
 
     # ------------------------------------------------------------------ states
     def rest_state(self, t0: float = 0.0) -> PlateState:
@@ -983,19 +1041,59 @@ class PlateModel:
                 out["beta_t"] += np.outer(pr.beta_t, c)
         return out
 
-    def initial_state(self, ic_scale: float = 1.0, values: ModalInitialValues | None = None, t0: float = 0.0) -> PlateState:
+    def smooth_initial_fields(self, ic_scale: float = 1.0) -> dict[str, np.ndarray]:
+        """Nodal fields of the smooth, compatible initial state (:func:`fmu_plate.initial.smooth_initial_fields`)."""
+        return smooth_initial_fields(self.x_nodes, self.y_nodes, self.params.L, ic_scale)
+
+    def initial_state(
+        self,
+        ic_scale: float = 1.0,
+        values: ModalInitialValues | None = None,
+        t0: float = 0.0,
+        *,
+        smooth: bool = InitialStateSpec.smooth,
+        ic_filter: float | None = InitialStateSpec.filter_cutoff,
+    ) -> PlateState:
         """The paper's modal initial state (w, alpha: n = 1..3; beta: n = 0..3), scaled.
 
         Each mode's 1-D profiles come from
         :func:`fmu_plate.initial.paper_modal_initial_state`; the 2-D fields
         ``sum_n w_n(x) sin(n pi y/L)`` etc. are interpolated at the nodes. A
         sampled sine or cosine is exactly one transform vector, so the state
-        lives in blocks k = 0..3 only.
+        lives in blocks k = 0..3 only (k = 1 for the smooth state).
+
+        Parameters
+        ----------
+        ic_scale : float
+            Multiplies the state (finite).
+        values : ModalInitialValues, optional
+            The paper state's per-mode values.
+        t0 : float
+            Start time.
+        smooth : bool
+            Start from the smooth, compatible state
+            (:func:`fmu_plate.initial.smooth_initial_fields`) instead.
+        ic_filter : float, optional
+            Remove the eigenmodes above ``ic_filter`` times :attr:`x_resolution`
+            (:meth:`filter_state`; :data:`fmu_plate.initial.IC_FILTER_CUTOFF` is the
+            measured choice). None (default) keeps the sampled state, so the
+            paper's state is reproduced. See ``docs/plate_initial_state.md``.
         """
-        ic_scale = float(ic_scale)
-        if not math.isfinite(ic_scale):
-            raise ParameterError(f"ic_scale = {ic_scale!r} must be finite")
-        return self.state_from_fields(**self.paper_initial_fields(ic_scale, values), t0=t0)
+        spec = InitialStateSpec(scale=ic_scale, smooth=smooth, filter_cutoff=ic_filter, values=values)
+        return self.initial_state_from_spec(spec, t0)
+
+    def initial_state_from_spec(self, spec: InitialStateSpec, t0: float = 0.0) -> PlateState:
+        """The initial state that ``spec`` describes (see :meth:`initial_state`)."""
+        if not isinstance(spec, InitialStateSpec):
+            raise ParameterError(f"spec must be InitialStateSpec, got {type(spec).__name__}")
+        if spec.smooth:
+            fields = self.smooth_initial_fields(spec.scale)
+        else:
+            fields = self.paper_initial_fields(spec.scale, spec.values)
+        state = self.state_from_fields(**fields, t0=t0)
+        if spec.filter_cutoff is not None:
+            state = self.filter_state(state, spec.filter_cutoff)
+        return state
 
     # ------------------------------------------------------------------ stepping
     def _step_factors(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -1118,17 +1216,40 @@ class PlateModel:
         return np.matmul(self._V_re, zr[..., None])[..., 0]
 
     @_blas_single
+    def edge_output_arrays(self, state: PlateState) -> tuple[np.ndarray, np.ndarray]:
+        """Free-edge and actuated-edge measurements from one product.
+
+        Returns
+        -------
+        free : ndarray, (9, Ns)
+            At (0, y_j), in :data:`fmu_plate.fmu_config.EDGE_MEASUREMENTS` order.
+        actuated : ndarray, (6, Ns)
+            At (1, y_j), in :data:`fmu_plate.fmu_config.ACTUATED_EDGE_MEASUREMENTS`
+            order: w, w_t, alpha, alpha_t (sine space), beta, beta_t (cosine space).
+        """
+        zr = np.ascontiguousarray(state.z).view(float)
+        e = np.matmul(self._C_edge, zr[..., None])[..., 0]  # (n_blocks, 12): x = 0, then x = 1
+        sine = self._S_st @ e[:, [0, 1, 2, 3, 6, 7, 8, 9]]  # w, w_t, alpha, alpha_t at x = 0, 1
+        cosine = self._C_st @ np.stack([e[:, 4], e[:, 5], self._dy * e[:, 2], e[:, 10], e[:, 11]], axis=1)
+        free = np.empty((9, self.grid.stations))
+        free[0], free[1], free[2], free[3], free[4] = sine[:, 0], sine[:, 1], sine[:, 2], sine[:, 2], sine[:, 3]
+        free[5] = 0.0  # alpha_x = 0 on the free edge
+        free[6], free[7], free[8] = cosine[:, 0], cosine[:, 1], -cosine[:, 2]  # beta_x = -alpha_y
+        act = np.stack([sine[:, 4], sine[:, 5], sine[:, 6], sine[:, 7], cosine[:, 3], cosine[:, 4]])
+        return free, act
+
     def edge_output_array(self, state: PlateState) -> np.ndarray:
         """The free-edge measurements as an array (9, Ns) in :attr:`EdgeOutputs.NAMES` order."""
-        zr = np.ascontiguousarray(state.z).view(float)
-        e = np.matmul(self._C_edge, zr[..., None])[..., 0]  # (n_blocks, 6)
-        out = np.empty((9, self.grid.stations))
-        sine = self._S_st @ e[:, :4]  # w, w_t, alpha, alpha_t
-        cosine = self._C_st @ np.stack([e[:, 4], e[:, 5], self._dy * e[:, 2]], axis=1)  # beta, beta_t, alpha_y
-        out[0], out[1], out[2], out[3], out[4] = sine[:, 0], sine[:, 1], sine[:, 2], sine[:, 2], sine[:, 3]
-        out[5] = 0.0  # alpha_x = 0 on the free edge
-        out[6], out[7], out[8] = cosine[:, 0], cosine[:, 1], -cosine[:, 2]  # beta_x = -alpha_y
-        return out
+        return self.edge_output_arrays(state)[0]
+
+    def actuated_edge_output_array(self, state: PlateState) -> np.ndarray:
+        """The actuated-edge measurements as an array (6, Ns).
+
+        w, w_t, alpha, alpha_t, beta, beta_t at (1, y_j), in
+        :data:`fmu_plate.fmu_config.ACTUATED_EDGE_MEASUREMENTS` order (the FMU's
+        ``act_<name>[j]``); see :meth:`edge_output_arrays`.
+        """
+        return self.edge_output_arrays(state)[1]
 
     def edge_outputs(self, state: PlateState) -> EdgeOutputs:
         """The free-edge measurements at the stations."""

@@ -6,13 +6,21 @@ import math
 import numpy as np
 import pytest
 
-from fmu_plate.initial import ModalInitialValues, paper_modal_initial_state
+from fmu_plate.fmu_config import ACTUATED_EDGE_MEASUREMENTS
+from fmu_plate.initial import (
+    IC_FILTER_CUTOFF,
+    InitialStateSpec,
+    ModalInitialValues,
+    paper_modal_initial_state,
+    smooth_initial_fields,
+)
 from fmu_plate.parameters import ParameterError, PlateParameters
 from fmu_plate.plate2d import (
     PlateBlowUpError,
     PlateGrid,
     PlateInputError,
     PlateModel,
+    PlateState,
     assemble_reference,
     newmark_reference,
     reference_block_transform,
@@ -336,3 +344,131 @@ def test_blow_up_is_reported_not_passed_on():
     tight = PlateModel(PAPER, model.grid, blowup_limit=1e-3)
     with pytest.raises(PlateBlowUpError, match="limit"):
         tight.step(tight.initial_state(), 1e-3)
+
+
+# --------------------------------------------------------------------------- actuated edge (issue 11)
+def test_actuated_edge_outputs_are_the_fields_at_x_1():
+    """act_* rows are w, w_t, alpha, alpha_t, beta, beta_t at (1, y_j); one product gives both edges."""
+    grid = PlateGrid(nx=4, x_order=3, ny_per_station=2, stations=9)
+    model = PlateModel(PAPER, grid)
+    rng = np.random.default_rng(11)
+    shape = (grid.nx_nodes, grid.ny + 1)
+    state = model.state_from_fields(**{k: 1e-2 * rng.standard_normal(shape)
+                                       for k in ("w", "alpha", "beta", "w_t", "alpha_t", "beta_t")})
+    state = model.step(state, 0.01, U1=np.linspace(0.0, 0.1, 9), U2=np.full(9, -0.05), U3=np.cos(np.arange(9.0)))
+    free, act = model.edge_output_arrays(state)
+    assert act.shape == (len(ACTUATED_EDGE_MEASUREMENTS), grid.stations) == (6, 9)
+    np.testing.assert_array_equal(free, model.edge_output_array(state))
+    np.testing.assert_array_equal(act, model.actuated_edge_output_array(state))
+    w1, a1, b1 = (f[0] for f in model.field_outputs(state, np.array([1.0])))
+    scale = np.abs(act).max()
+    for row, expect in ((0, w1), (2, a1), (4, b1)):
+        np.testing.assert_allclose(act[row], expect, rtol=0, atol=1e-12 * scale)
+    nf = model.nodal_fields(state)
+    js = model.station_nodes
+    for row, f in ((1, nf.w_t), (3, nf.alpha_t), (5, nf.beta_t)):
+        np.testing.assert_allclose(act[row], f[-1, js], rtol=0, atol=1e-12 * np.abs(f).max())
+    assert np.abs(act[[0, 2]][:, [0, -1]]).max() == 0.0  # w = alpha = 0 at the corners y = 0, L
+
+
+def smooth_fd_derivatives(x: np.ndarray, y: np.ndarray, L: float, h: float = 1e-5) -> dict[str, np.ndarray]:
+    """Central differences of the smooth state's fields (independent of its formulas)."""
+    f = lambda xx, yy: smooth_initial_fields(xx, yy, L)  # noqa: E731
+    d = {}
+    for name in ("w", "alpha", "beta"):
+        d[name] = f(x, y)[name]
+        d[name + "_x"] = (f(x + h, y)[name] - f(x - h, y)[name]) / (2 * h)
+        d[name + "_y"] = (f(x, y + h)[name] - f(x, y - h)[name]) / (2 * h)
+    return d
+
+
+def test_smooth_initial_state_meets_every_boundary_condition():
+    L = PAPER.L
+    y = np.linspace(0.0, L, 41)
+    edges = smooth_fd_derivatives(np.array([0.0, 1.0]), y, L)  # free edge x = 0, actuated edge x = 1 (U = 0)
+    tol = dict(rtol=0, atol=1e-9)  # central differences, h = 1e-5, fields of size 0.02
+    np.testing.assert_allclose(edges["w_x"], edges["alpha"], **tol)
+    np.testing.assert_allclose(edges["alpha_x"], 0.0, **tol)
+    np.testing.assert_allclose(edges["beta_x"], -edges["alpha_y"], **tol)
+    x = np.linspace(0.0, 1.0, 41)
+    span = smooth_fd_derivatives(x, np.array([0.0, L]), L)
+    assert not np.any(span["w"]) and not np.any(span["alpha"])  # exact zeros on y = 0, L
+    np.testing.assert_allclose(span["beta_y"], 0.0, **tol)  # the natural condition of beta
+    fields = smooth_initial_fields(x, y, L, scale=2.0)
+    for name in ("w_t", "alpha_t", "beta_t"):
+        assert not np.any(fields[name])
+    np.testing.assert_allclose(fields["alpha"][0, 20], 2.0 * 0.02, rtol=1e-15)  # alpha(0, L/2) = 2 A
+
+
+def test_smooth_initial_state_energy_and_blocks():
+    """The FE state carries the exact energy of the smooth fields and lives in block k = 1 only."""
+    model = PlateModel(PAPER, PlateGrid(nx=4, x_order=4, ny_per_station=3, stations=37))
+    state = model.initial_state(smooth=True)
+    assert np.abs(np.delete(state.z, 1, axis=0)).max() <= 1e-13 * np.abs(state.z).max()  # rounding
+    # exact mechanical energy: w_x = alpha and alpha_y + beta_x = 0 everywhere, so
+    # E = 1/2 int (a/eps)(w_y - beta)^2 + alpha_x^2 + beta_y^2, with
+    # w_y - beta = (A/L) cos(pi y/L)(pi + 2 sin(pi x)), alpha_x = -A pi sin(pi x) sin(pi y/L),
+    # beta_y = (A pi/L^2) sin(pi x) sin(pi y/L)
+    A, L, k = 0.02, PAPER.L, PAPER.kGh
+    exact = 0.5 * (k * (A / L) ** 2 * (L / 2) * (math.pi**2 + 8.0 + 2.0)
+                   + (A * math.pi) ** 2 * (L / 4) + (A * math.pi / L**2) ** 2 * (L / 4))
+    # Q1 in y: the nodal interpolant's energy is O((pi h/L)^2) off
+    np.testing.assert_allclose(model.physical_energy(state), exact, rtol=5e-4, atol=0)  # measured 1.4e-4
+    e_paper = model.physical_energy(model.initial_state())
+    assert abs(model.physical_energy(state) / e_paper - 1.0) > 0.1  # a different state (measured 0.15)
+    np.testing.assert_allclose(model.energy(model.initial_state(3.0, smooth=True)), 9.0 * model.energy(state),
+                               rtol=1e-12, atol=0)
+
+
+def test_initial_state_options_are_validated():
+    model = PlateModel(PAPER, PlateGrid(nx=2, x_order=2, ny_per_station=1, stations=5))
+    with pytest.raises(ParameterError, match="ic_scale"):
+        model.initial_state(float("nan"), smooth=True)
+    with pytest.raises(ParameterError, match="ic_smooth"):
+        model.initial_state(smooth="yes")
+    for bad in (0.0, -1.0, float("nan"), 3.0):
+        with pytest.raises(ParameterError, match="ic_filter"):
+            model.initial_state(ic_filter=bad)
+    with pytest.raises(ParameterError, match="ic_scale"):
+        InitialStateSpec(scale=float("inf"))
+    with pytest.raises(ParameterError, match="spec"):
+        model.initial_state_from_spec({"smooth": True})
+    np.testing.assert_array_equal(model.initial_state_from_spec(InitialStateSpec()).z, model.initial_state().z)
+
+
+# --------------------------------------------------------------------------- the initial-state filter (item 1b)
+def test_mode_wavenumbers_count_half_waves():
+    """A resolved mode with m half-waves in x has kx = m pi (here to 1e-3 for m <= 4)."""
+    model = PlateModel(CONSERVATIVE, PlateGrid(nx=8, x_order=4, ny_per_station=1, stations=5), blocks=[0])
+    kx = np.sort(model.mode_wavenumbers[0])
+    np.testing.assert_allclose(kx[:5], np.pi * np.arange(5), rtol=1e-3, atol=1e-6)
+    assert kx.max() > model.x_resolution  # the outlier branch lies above pi N
+
+
+def test_filter_leaves_the_resolved_modes_exactly_unchanged():
+    """Decoupled modes: with loads and flow, the kept coordinates evolve as without the filter."""
+    grid = PlateGrid(nx=3, x_order=4, ny_per_station=1, stations=9)
+    model = PlateModel(PAPER.replace(theta=0.3), grid)
+    raw, filt = model.initial_state(), model.initial_state(ic_filter=IC_FILTER_CUTOFF)
+    keep = model.resolved_modes(IC_FILTER_CUTOFF)
+    assert 0 < (~keep & (np.abs(raw.z) > 0)).sum() and not np.any(filt.z[~keep])
+    np.testing.assert_array_equal(filt.z[keep], raw.z[keep])
+    U = (np.linspace(0, 0.1, 9), np.full(9, 0.02), np.sin(np.arange(9.0)))
+    a, b = model.advance(raw, 1e-3, 200, *U), model.advance(filt, 1e-3, 200, *U)
+    np.testing.assert_allclose(b.z[keep], a.z[keep], rtol=0, atol=1e-13 * np.abs(a.z).max())
+
+
+def test_paper_state_unresolved_share_and_smooth_state_has_none():
+    """docs/plate_initial_state.md: 2.3e-3 of Omega_a in the top 30 % of each block's frequencies at nx = 8,
+    9.0e-3 above the filter's cutoff; the smooth, compatible state has none to speak of."""
+    model = PlateModel(PAPER, PlateGrid(), blocks=[0, 1, 2, 3])
+    freq = np.abs(model._lam.imag)
+    top30 = freq > 0.7 * freq.max(axis=1, keepdims=True)
+    above = ~model.resolved_modes(IC_FILTER_CUTOFF)
+    share = {}
+    for name, smooth in (("paper", False), ("smooth", True)):
+        state = model.initial_state(smooth=smooth)
+        share[name] = [model.energy(PlateState(0.0, np.where(m, state.z, 0.0))) / model.energy(state)
+                       for m in (top30, above)]
+    np.testing.assert_allclose(share["paper"], [2.28e-3, 9.02e-3], rtol=0.01, atol=0)
+    assert max(share["smooth"]) < 1e-8  # measured 2.8e-9: interpolation of sin(pi x) by quartics
