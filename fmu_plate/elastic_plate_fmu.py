@@ -11,15 +11,21 @@ are fixed at build time by ``build_config.json``, see :mod:`fmu_plate.fmu_config
   linear in y between stations ``y_j = (j-1) L/(Ns-1)``;
 - outputs at the free edge (0, y_j): ``w[j]``, ``w_t[j]``, ``w_x[j]``,
   ``alpha[j]``, ``alpha_t[j]``, ``alpha_x[j]``, ``beta[j]``, ``beta_t[j]``,
-  ``beta_x[j]``; ``energy`` (Omega_a of Corollary 1), ``energy_physical`` (the
+  ``beta_x[j]``; at the actuated edge (1, y_j): ``act_w[j]``, ``act_w_t[j]``,
+  ``act_alpha[j]``, ``act_alpha_t[j]``, ``act_beta[j]``, ``act_beta_t[j]``
+  (the collocated controller's sensors); ``energy`` (Omega_a of Corollary 1), ``energy_physical`` (the
   conserved mechanical energy); fields ``w_field[i,j]``, ``alpha_field[i,j]``,
   ``beta_field[i,j]`` at ``x_i = (i-1)/(Nxf-1)``;
 - parameters ``eps``, ``mu1``, ``mu2``, ``a``, ``theta``, ``xi``, ``L``, ``damping``,
-  ``ic_scale``, ``dt_max`` and the grid ``nx``, ``x_order``, ``ny_per_station``.
+  ``ic_scale``, ``dt_max``, the grid ``nx``, ``x_order``, ``ny_per_station``, and the
+  Booleans ``ic_smooth`` (start from the smooth, compatible state) and ``ic_filter``
+  (drop the grid's unresolved eigenmodes from the initial state,
+  ``docs/plate_initial_state.md``).
 
 Initialization builds the discretization (3 to 4 s at the default grid, an
 eigen-decomposition per y-transform block). Outputs are computed on request and
-cached until the state changes: a step costs tens of microseconds, the edge outputs about as much, the field outputs
+cached until the state changes: a step costs tens of microseconds, the edge outputs (both edges
+from one product) about as much, the field outputs
 about a hundred microseconds and the two energies a few milliseconds (they need
 the whole field), so read ``energy`` at output intervals rather than every step.
 
@@ -34,11 +40,12 @@ import math
 from typing import Any
 
 import numpy as np
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
-from fmu_plate.fmu_config import field_x_grid, load_build_config
+from fmu_plate.fmu_config import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS, field_x_grid, load_build_config
+from fmu_plate.initial import IC_FILTER_CUTOFF, SMOOTH_AMPLITUDE, InitialStateSpec
 from fmu_plate.parameters import ParameterError, PlateParameters
 from fmu_plate.plate2d import (
     PlateError,
@@ -53,6 +60,7 @@ NXF = CONFIG.field_rows
 
 _DEFAULT_PARAMS = PlateParameters()
 _DEFAULT_GRID = PlateGrid(stations=NS)
+_DEFAULT_IC = InitialStateSpec()
 
 #: Real parameters: name -> (default, description).
 REAL_PARAMETERS: dict[str, tuple[float, str]] = {
@@ -68,8 +76,8 @@ REAL_PARAMETERS: dict[str, tuple[float, str]] = {
     "L": (_DEFAULT_PARAMS.L, "span over chord; the plate is (0,1) x (0,L) (dimensionless)"),
     "damping": (0.0, "Kelvin-Voigt structural damping: adds damping*K to the velocity matrix; a mode "
                 "of frequency omega decays at about damping*omega^2/2 (s, >= 0; 0 = the paper's plate)"),
-    "ic_scale": (1.0, "scale of the paper's modal initial state (w, alpha: n=1..3, beta: n=0..3); "
-                 "0 starts from rest (dimensionless)"),
+    "ic_scale": (_DEFAULT_IC.scale, "scale of the initial state: the paper's modal state (w, alpha: n=1..3, "
+                 "beta: n=0..3), or the smooth one if ic_smooth; 0 starts from rest (dimensionless)"),
     "dt_max": (1e-3, "longest internal trapezoidal step; longer communication steps are split into "
                "equal sub-steps (s, > 0)"),
 }
@@ -80,6 +88,17 @@ INTEGER_PARAMETERS: dict[str, tuple[int, str]] = {
     "x_order": (_DEFAULT_GRID.x_order, "polynomial order of the x elements, 1..6 (count)"),
     "ny_per_station": (_DEFAULT_GRID.ny_per_station, "linear finite elements in y per station interval; "
                        "ny = ny_per_station*(Ns-1) (count)"),
+}
+
+#: Boolean parameters: name -> (default, description). The defaults are InitialStateSpec's.
+BOOLEAN_PARAMETERS: dict[str, tuple[bool, str]] = {
+    "ic_smooth": (_DEFAULT_IC.smooth, f"start from the smooth state that meets every boundary condition, "
+                  f"alpha = {SMOOTH_AMPLITUDE} cos(pi x) sin(pi y/L), w = ({SMOOTH_AMPLITUDE}/pi) sin(pi x) "
+                  f"sin(pi y/L) + {SMOOTH_AMPLITUDE} sin(pi y/L), beta = -({SMOOTH_AMPLITUDE}/L) sin(pi x) "
+                  "cos(pi y/L), zero velocities, times ic_scale, instead of the paper's (Boolean)"),
+    "ic_filter": (_DEFAULT_IC.filter_cutoff is not None, f"remove from the initial state the eigenmodes whose "
+                  f"x-wavenumber exceeds {IC_FILTER_CUTOFF} pi nx x_order, which the grid does not resolve "
+                  "(docs/plate_initial_state.md); false keeps the sampled state (Boolean)"),
 }
 
 #: Free-edge outputs: name -> description (without station suffix).
@@ -95,14 +114,25 @@ EDGE_OUTPUTS: dict[str, str] = {
     "beta_x": "beta_x at (0, y_j), = -alpha_y by the free-edge condition (rad)",
 }
 
+#: Actuated-edge outputs: name -> description (without station suffix).
+ACTUATED_OUTPUTS: dict[str, str] = dict(zip(ACTUATED_EDGE_MEASUREMENTS, (
+    "deflection w at the actuated edge (1, y_j) (dimensionless)",
+    "deflection rate w_t at the actuated edge (1, y_j) (1/s)",
+    "rotation alpha at the actuated edge (1, y_j) (rad)",
+    "rotation rate alpha_t at the actuated edge (1, y_j) (rad/s)",
+    "rotation beta at the actuated edge (1, y_j) (rad)",
+    "rotation rate beta_t at the actuated edge (1, y_j) (rad/s)",
+)))
+assert tuple(EDGE_OUTPUTS) == EDGE_MEASUREMENTS and len(ACTUATED_OUTPUTS) == 6  # the FMUs' contract
+
 _INPUT_DESC = {
     "U1": "shear force U1 at the actuated edge (1, y_j); w_x = alpha + U1 eps/a there (dimensionless)",
     "U2": "bending moment U2 at (1, y_j); alpha_x = U2 there (dimensionless)",
     "U3": "twisting moment U3 at (1, y_j); beta_x = -alpha_y + U3 there (dimensionless)",
 }
 
-# value kinds of the real buffer
-_PAR, _IN, _EDGE, _ENERGY, _FIELD = range(5)
+# value kinds of the real buffer (_ACT: actuated edge)
+_PAR, _IN, _EDGE, _ENERGY, _FIELD, _ACT = range(6)
 
 
 class ElasticPlate(Fmi2Slave):
@@ -129,6 +159,8 @@ class ElasticPlate(Fmi2Slave):
         self._names: dict[str, int] = {}
         for name, default in INTEGER_PARAMETERS.items():
             setattr(self, name, int(default[0]))
+        for name, default in BOOLEAN_PARAMETERS.items():
+            setattr(self, name, bool(default[0]))
         for name, (default, desc) in REAL_PARAMETERS.items():
             self._add(Real(name, description=desc, causality=Fmi2Causality.parameter,
                            variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact), _PAR, default)
@@ -137,6 +169,12 @@ class ElasticPlate(Fmi2Slave):
                                            variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact),
                                    nested=False)
             self._kind.append(-1)  # keep the real buffer indexed by value reference
+            self._values.append(0.0)
+        for name, (default, desc) in BOOLEAN_PARAMETERS.items():
+            self.register_variable(Boolean(name, description=desc, causality=Fmi2Causality.parameter,
+                                           variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact),
+                                   nested=False)
+            self._kind.append(-1)
             self._values.append(0.0)
         for fam in ("U1", "U2", "U3"):
             for j in range(1, NS + 1):
@@ -148,6 +186,9 @@ class ElasticPlate(Fmi2Slave):
         for fam, desc in EDGE_OUTPUTS.items():
             for j in range(1, NS + 1):
                 self._add(Real(f"{fam}[{j}]", description=f"{desc}; station j = {j}", **out), _EDGE)
+        for fam, desc in ACTUATED_OUTPUTS.items():
+            for j in range(1, NS + 1):
+                self._add(Real(f"{fam}[{j}]", description=f"{desc}; station j = {j}", **out), _ACT)
         self._add(Real("energy", description="Omega_a of Corollary 1: |w|_H1^2+|alpha|_H1^2+|beta|_H1^2"
                        "+|w_t|^2+|alpha_t|^2+|beta_t|^2 over the plate, H1 = L2 plus gradient "
                        "(dimensionless; not conserved by the dynamics)", **out), _ENERGY)
@@ -165,9 +206,10 @@ class ElasticPlate(Fmi2Slave):
         self._buf = np.asarray(self._values, dtype=float)
         self._in_vr = np.flatnonzero(self._kind_arr == _IN)  # U1[1..Ns], U2[..], U3[..]
         self._edge_vr = np.flatnonzero(self._kind_arr == _EDGE)
+        self._act_vr = np.flatnonzero(self._kind_arr == _ACT)
         self._energy_vr = np.flatnonzero(self._kind_arr == _ENERGY)
         self._field_vr = np.flatnonzero(self._kind_arr == _FIELD)
-        self._stale = {_EDGE: True, _ENERGY: True, _FIELD: True}
+        self._stale = {_EDGE: True, _ACT: True, _ENERGY: True, _FIELD: True}
         self._xf = xf
 
     # ------------------------------------------------------------------ registration
@@ -200,8 +242,10 @@ class ElasticPlate(Fmi2Slave):
                 raise ParameterError(f"damping = {values['damping']!r} must be >= 0")
             if values["dt_max"] <= 0.0:
                 raise ParameterError(f"dt_max = {values['dt_max']!r} must be > 0")
+            spec = InitialStateSpec(scale=values["ic_scale"], smooth=self.ic_smooth,
+                                    filter_cutoff=IC_FILTER_CUTOFF if self.ic_filter else None)
             model = PlateModel(params, grid, damping=values["damping"], dt_max=values["dt_max"])
-            state = model.initial_state(values["ic_scale"], t0=self._start_time)
+            state = model.initial_state_from_spec(spec, t0=self._start_time)
         except (ParameterError, PlateError) as exc:
             msg = f"ElasticPlate initialization failed: {exc}"
             self.log(msg, Fmi2Status.error)
@@ -238,8 +282,11 @@ class ElasticPlate(Fmi2Slave):
         if model is None or state is None:
             self._buf[self._vr_of(kind)] = 0.0  # before initialization: nothing computed yet
             return
-        if kind == _EDGE:
-            self._buf[self._edge_vr] = model.edge_output_array(state).ravel()
+        if kind in (_EDGE, _ACT):  # one product gives both edges: refresh both
+            free, act = model.edge_output_arrays(state)
+            self._buf[self._edge_vr] = free.ravel()
+            self._buf[self._act_vr] = act.ravel()
+            self._stale[_EDGE] = self._stale[_ACT] = False
         elif kind == _ENERGY:
             self._buf[self._energy_vr] = model.energies(state)
         elif kind == _FIELD:
@@ -248,7 +295,7 @@ class ElasticPlate(Fmi2Slave):
         self._stale[kind] = False
 
     def _vr_of(self, kind: int) -> np.ndarray:
-        return {_EDGE: self._edge_vr, _ENERGY: self._energy_vr, _FIELD: self._field_vr}[kind]
+        return {_EDGE: self._edge_vr, _ACT: self._act_vr, _ENERGY: self._energy_vr, _FIELD: self._field_vr}[kind]
 
     def get_real(self, vrs: list[int]) -> list[float]:
         v = np.asarray(vrs, dtype=np.intp)

@@ -33,12 +33,16 @@ from fmpy.validation import validate_fmu
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from conftest_plate import build_elastic_plate_fmu  # noqa: E402
-from fmu_plate.fmu_config import EDGE_MEASUREMENTS  # noqa: E402
+from fmu_plate.fmu_config import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS  # noqa: E402
+from fmu_plate.initial import IC_FILTER_CUTOFF  # noqa: E402
+from fmu_plate.parameters import PlateParameters  # noqa: E402
+from fmu_plate.plate2d import PlateGrid, PlateModel  # noqa: E402
 
 NS = 37
 NXF = 5
 SMALL = {"nx": 2, "x_order": 2, "ny_per_station": 1}
 EDGE = EDGE_MEASUREMENTS
+ACT = ACTUATED_EDGE_MEASUREMENTS
 
 
 @pytest.fixture(scope="module")
@@ -92,7 +96,9 @@ class Plate:
         self.fmu.setupExperiment(startTime=0.0)
         self.fmu.enterInitializationMode()
         for name, value in self.start.items():
-            if name in SMALL:
+            if isinstance(value, bool):
+                self.fmu.setBoolean([self.vr[name]], [value])
+            elif name in SMALL:
                 self.fmu.setInteger([self.vr[name]], [int(value)])
             else:
                 self.fmu.setReal([self.vr[name]], [float(value)])
@@ -108,8 +114,13 @@ class Plate:
     def edge(self) -> np.ndarray:
         return np.array(self.fmu.getReal(self.vrs(f"{n}[{j}]" for n in EDGE for j in range(1, NS + 1))))
 
+    def actuated(self) -> np.ndarray:
+        """act_*[j] as an array (6, Ns)."""
+        names = [f"{n}[{j}]" for n in ACT for j in range(1, NS + 1)]
+        return np.array(self.fmu.getReal(self.vrs(names))).reshape(len(ACT), NS)
+
     def outputs(self) -> np.ndarray:
-        names = [f"{n}[{j}]" for n in EDGE for j in range(1, NS + 1)] + ["energy", "energy_physical"]
+        names = [f"{n}[{j}]" for n in EDGE + ACT for j in range(1, NS + 1)] + ["energy", "energy_physical"]
         names += [f"{f}_field[{i},{j}]" for f in ("w", "alpha", "beta") for i in range(1, NXF + 1)
                   for j in range(1, NS + 1)]
         return np.array(self.fmu.getReal(self.vrs(names)))
@@ -152,6 +163,10 @@ def test_variables_follow_the_contract(fmu_path, md):
         assert float(v.start) == value
     for name in ("nx", "x_order", "ny_per_station"):
         assert (by_name[name].causality, by_name[name].type) == ("parameter", "Integer")
+    for name in ("ic_smooth", "ic_filter"):
+        v = by_name[name]
+        assert (v.causality, v.variability, v.initial, v.type, v.start) == ("parameter", "fixed", "exact",
+                                                                             "Boolean", "false")
     assert md.coSimulation.modelIdentifier == "ElasticPlate"
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
     # every ScalarVariable declares causality, variability and initial, and says what it is
@@ -346,3 +361,60 @@ def test_blow_up_is_reported_and_the_state_kept(md, unzipped):
     plate.free()
     np.testing.assert_array_equal(after, before)
     assert np.all(np.isfinite(after))
+
+
+# --------------------------------------------------------------------------- actuated edge, initial state (issue 11)
+def test_actuated_edge_outputs_follow_the_contract(md):
+    """act_*[j] are outputs registered right after the free-edge ones, with units."""
+    order = [v.name for v in md.modelVariables]
+    names = [f"{n}[{j}]" for n in ACT for j in range(1, NS + 1)]
+    first = order.index(names[0])
+    assert order[first - 1] == f"{EDGE[-1]}[{NS}]" and order[first : first + len(names)] == names
+    by_name = {v.name: v for v in md.modelVariables}
+    for name in names:
+        v = by_name[name]
+        assert (v.causality, v.variability, v.initial, v.type) == ("output", "continuous", "calculated", "Real")
+        assert "actuated edge (1, y_j)" in v.description and v.description.count("(") >= 2
+
+
+def test_actuated_edge_outputs_equal_the_model(md, unzipped):
+    """Through the FMU, with loads: act_* equal PlateModel's, and the field row at x = 1."""
+    plate = Plate(md, unzipped, "actuated", {"theta": 0.3})
+    model = PlateModel(PlateParameters().replace(theta=0.3), PlateGrid(stations=NS, **SMALL))
+    state = model.initial_state()
+    first = plate.actuated()  # before any step: the initial state
+    np.testing.assert_allclose(first, model.actuated_edge_output_array(state), rtol=0, atol=1e-12)
+    for i in range(5):
+        plate.set_inputs(*loads(i))
+        plate.step()
+        state = model.step(state, 1e-3, *loads(i))
+    act = plate.actuated()
+    np.testing.assert_allclose(act, model.actuated_edge_output_array(state), rtol=0, atol=1e-12)
+    fields = np.array(plate.fmu.getReal(plate.vrs(f"{f}_field[{NXF},{j}]" for f in ("w", "alpha", "beta")
+                                                  for j in range(1, NS + 1)))).reshape(3, NS)
+    np.testing.assert_allclose(act[[0, 2, 4]], fields, rtol=0, atol=1e-12)  # x_Nxf = 1
+    assert np.abs(act - first).max() > 1e-4  # the loads moved the edge
+    plate.free()
+
+
+def test_ic_smooth_and_ic_filter_select_the_initial_state(md, unzipped):
+    grid = PlateGrid(stations=NS, **SMALL)
+    model = PlateModel(PlateParameters(), grid)
+    cases = {
+        "paper": ({}, model.initial_state()),
+        "smooth": ({"ic_smooth": True, "ic_scale": 2.0}, model.initial_state(2.0, smooth=True)),
+        "filtered": ({"ic_filter": True}, model.initial_state(ic_filter=IC_FILTER_CUTOFF)),
+    }
+    energies = {}
+    for label, (start, state) in cases.items():
+        plate = Plate(md, unzipped, "ic_" + label, start)
+        e = plate.fmu.getReal(plate.vrs(["energy", "energy_physical"]))
+        np.testing.assert_allclose(e, model.energies(state), rtol=1e-12, atol=0)
+        np.testing.assert_allclose(plate.actuated(), model.actuated_edge_output_array(state), rtol=0, atol=1e-12)
+        energies[label] = e[1]
+        plate.free()
+    smooth_unit = model.physical_energy(model.initial_state(smooth=True))
+    np.testing.assert_allclose(energies["smooth"], 4.0 * smooth_unit, rtol=1e-12, atol=0)  # ic_scale^2
+    assert abs(energies["smooth"] / energies["paper"] - 1.0) > 0.1
+    assert energies["filtered"] < energies["paper"]  # the filter removes energy, and only a little
+    assert energies["filtered"] > 0.9 * energies["paper"]
