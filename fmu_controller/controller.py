@@ -10,7 +10,11 @@ Data flow at each sample ``t_k`` (``dt`` apart):
    with the station transforms (sine for w and alpha, cosine for beta);
 2. each mode forms ``Z_n(0) = (w_x + sqrt(eps) w_t, alpha_x + sqrt(mu1) alpha_t,
    beta_x + sqrt(mu2) beta_t)`` and ``X_n = (w, alpha, beta)`` at x = 0 (design
-   model's eps, mu1, mu2);
+   model's eps, mu1, mu2); the collocated design (``collocated=True``, the
+   default; ``docs/collocated.md``) also projects the six actuated-edge
+   measurements ``act_w, act_w_t, act_alpha, act_alpha_t, act_beta, act_beta_t``
+   and forms the outgoing wave ``Y_n(1)`` and ``alpha_n(1)`` with the loads held
+   while they were sampled;
 3. its observer advances from ``t_{k-1}`` to ``t_k`` (measurements interpolated
    linearly between the two samples, the held control of the last sample as
    input) and its output-feedback law gives ``(U1, U2, U3)_n``;
@@ -30,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from fmu_plate.parameters import ParameterError, PlateParameters
-from fmu_plate.fmu_config import EDGE_MEASUREMENTS
+from fmu_plate.fmu_config import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS
 
 from .kernels import StateFeedbackDesign, feedback_gains
 from .observer import MeasurementError, ModalObserver
@@ -41,8 +45,9 @@ from .state_feedback import StateFeedbackLaw
 
 __all__ = ["ControllerSettings", "PlateControllerCore", "MEASUREMENTS", "MeasurementError", "plate_energy"]
 
-#: Names (and order) of the station measurements, as the plant outputs them.
-MEASUREMENTS = EDGE_MEASUREMENTS
+#: Names (and order) of the station measurements, as the plant outputs them: the nine at
+#: the free edge, then the six at the actuated edge (used by the collocated design only).
+MEASUREMENTS = EDGE_MEASUREMENTS + ACTUATED_EDGE_MEASUREMENTS
 
 
 def plate_energy(fields: "list", L: float) -> float:
@@ -86,6 +91,9 @@ class ControllerSettings:
         Cells of each mode's observer grid (``dx = 1/observer_nx``).
     kernel_dx : float
         Grid step of the controller kernels ``K, L, Phi``.
+    collocated : bool
+        True (default): the robust design of ``docs/collocated.md``, which also
+        measures the actuated edge; False: the paper's design (free edge only).
     """
 
     params: PlateParameters = field(default_factory=PlateParameters)
@@ -97,6 +105,7 @@ class ControllerSettings:
     field_rows: int = 5
     observer_nx: int = 50
     kernel_dx: float = 0.01
+    collocated: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.params, PlateParameters):
@@ -111,9 +120,11 @@ class ControllerSettings:
                                  f"(need N <= Ns - 2 = {self.stations - 2})")
         object.__setattr__(self, "delta", StateFeedbackDesign(self.delta).delta)
         object.__setattr__(self, "l", ObserverDesign(self.l).l)
-        if not isinstance(self.control_enabled, (bool, np.bool_)):
-            raise ParameterError(f"control_enabled = {self.control_enabled!r} must be a bool")
-        object.__setattr__(self, "control_enabled", bool(self.control_enabled))
+        for name in ("control_enabled", "collocated"):
+            v = getattr(self, name)
+            if not isinstance(v, (bool, np.bool_)):
+                raise ParameterError(f"{name} = {v!r} must be a bool")
+            object.__setattr__(self, name, bool(v))
         if not (isinstance(self.kernel_dx, numbers.Real) and 0 < self.kernel_dx <= 0.1):
             raise ParameterError(f"kernel_dx = {self.kernel_dx!r} must be in (0, 0.1]")
 
@@ -143,7 +154,7 @@ class PlateControllerCore:
         self.transform = StationTransform(s.stations, p.L, s.N)
         self.root = np.sqrt([p.eps, p.mu1, p.mu2])
         sf = StateFeedbackDesign(s.delta)
-        od = ObserverDesign(s.l)
+        od = ObserverDesign(s.l, x1_condition="collocated" if s.collocated else "corrected")
         self.modes: list[OutputFeedback] = []
         for n in range(s.N + 1):
             # M(., 0), N(., 0) on the observer's own grid: second order, ~1e-4 at 50 cells, and a
@@ -157,16 +168,33 @@ class PlateControllerCore:
         self.reset()
 
     def _build_maps(self) -> None:
-        # One matrix from the stacked station values (9 Ns) to y = [Z(0), X] of every
-        # mode (6 (N+1)), and one from the modal loads (3 (N+1)) to the stations (3 Ns).
+        # One matrix from the stacked station values (15 Ns) to the measurement y of every
+        # mode (M x n_meas), and one from the modal loads (3 (N+1)) to the stations (3 Ns).
         tr, r, M, ns = self.transform, self.root, len(self.modes), self.settings.stations
+        p, nm = self.settings.params, self.modes[0].observer.n_meas
         S, C = tr.sin_analysis, tr.cos_analysis   # (N+1, Ns)
-        P = np.zeros((M, 6, 9, ns))
+        P = np.zeros((M, nm, len(MEASUREMENTS), ns))
         P[:, 0, 2], P[:, 0, 1] = S, r[0] * S     # p(0) = w_x + sqrt(eps) w_t
         P[:, 1, 5], P[:, 1, 4] = S, r[1] * S     # r(0) = alpha_x + sqrt(mu1) alpha_t
         P[:, 2, 8], P[:, 2, 7] = C, r[2] * C     # u(0) = beta_x + sqrt(mu2) beta_t
         P[:, 3, 0], P[:, 4, 3], P[:, 5, 6] = S, S, C   # X = (w, alpha, beta)(0)
-        self._meas_map = P.reshape(M * 6, 9 * ns)
+        # Collocated: Y(1) and alpha(1) at x = 1 (docs/collocated.md, section 2), through the
+        # x = 1 conditions w_x = alpha + U1/b, alpha_x = U2, beta_x = -alpha_y + U3, with
+        # alpha_y -> k alpha_n for the sine series. The load part is added per step
+        # (_y1_load) with the loads that were held while the sample was taken.
+        self._y1_load = np.zeros(3)
+        if nm == 10:
+            K2 = float(self.modes[0].observer.model.k2(1.0))
+            k = np.pi * np.arange(M) / p.L
+            iw_t, ia, ia_t, ib_t = (MEASUREMENTS.index(f"act_{v}") for v in ("w_t", "alpha", "alpha_t", "beta_t"))
+            P[:, 6, ia], P[:, 6, iw_t] = K2 * S, -K2 * r[0] * S       # q(1) = k2(1) (w_x - sqrt(eps) w_t)
+            P[:, 7, ia_t] = -r[1] * S                                   # s(1) = alpha_x - sqrt(mu1) alpha_t
+            P[:, 8, ia], P[:, 8, ib_t] = -k[:, None] * S, -r[2] * C     # v(1) = beta_x - sqrt(mu2) beta_t
+            P[:, 9, ia] = S                                             # alpha(1)
+            self._y1_load = np.array([K2 / p.kGh, 1.0, 1.0])
+        # the paper's design reads the nine free-edge rows only (the same product as before)
+        self._rows = len(MEASUREMENTS) if nm == 10 else len(EDGE_MEASUREMENTS)
+        self._meas_map = P[:, :, :self._rows].reshape(M * nm, self._rows * ns)
         Q = np.zeros((3, ns, M, 3))
         # The plant interpolates the loads linearly between stations: that turns a sampled
         # mode n into the mode times sinc^2(k h/2) (h the station spacing) plus aliases far
@@ -185,10 +213,10 @@ class PlateControllerCore:
     # (the layout of OutputFeedback.step_matrix and ModalObserver.step_matrix).
     def reset(self) -> None:
         """Observers at zero, no sample seen yet, loads zero."""
-        M, n = len(self.modes), self.modes[0].observer.n_state
-        self._n = n
-        self._buf = np.zeros((M, n + 15))     # [s, y_prev, y_new, U_held] per mode
-        self._U = np.zeros((M, 3))
+        ob = self.modes[0].observer
+        self._n, self._m = ob.n_state, ob.n_meas
+        self._buf = np.zeros((len(self.modes), self._n + 2 * self._m + 3))     # [s, y_prev, y_new, U] per mode
+        self._U = np.zeros((len(self.modes), 3))
         self.started = False
         self.steps = 0
         self.loads = np.zeros((3, self.settings.stations))
@@ -219,28 +247,44 @@ class PlateControllerCore:
             m._build_step()
 
     # ------------------------------------------------------------------ measurements
-    def modal_measurements(self, meas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``Z_n(0)`` and ``X_n`` for every mode, shape ``(N+1, 3)`` each.
+    def modal_measurements(self, meas: np.ndarray, held: np.ndarray | None = None) -> np.ndarray:
+        """The measurement ``y`` of every mode, shape ``(N+1, n_meas)``.
+
+        ``y = [Z(0), X]`` (6 values), or ``[Z(0), X, Y(1), alpha(1)]`` (10) for
+        the collocated design, whose ``Y(1)`` is formed with the modal loads
+        ``held`` (``(N+1, 3)``; zero by default) that the plant held while
+        ``meas`` was sampled.
 
         Parameters
         ----------
-        meas : ndarray (9, Ns)
-            Station values in the order of :data:`MEASUREMENTS`.
+        meas : ndarray (15, Ns) or (9, Ns)
+            Station values in the order of :data:`MEASUREMENTS`; the nine
+            free-edge rows alone are enough for the paper's design.
         """
-        y = self._measure(meas)
-        return y[:, :3], y[:, 3:]
+        meas = self._check(meas)
+        return self._modal(meas, np.zeros((len(self.modes), 3)) if held is None else held)
 
-    def _measure(self, meas: np.ndarray) -> np.ndarray:
+    def _check(self, meas: np.ndarray) -> np.ndarray:
+        """``meas`` as (15, Ns) floats, refusing a wrong shape or a NaN/Inf (named)."""
         meas = np.asarray(meas, dtype=float)
-        ns = self.settings.stations
-        if meas.shape != (9, ns):
-            raise MeasurementError(f"measurements must have shape (9, {ns}), got {meas.shape}")
+        ns, nf = self.settings.stations, len(EDGE_MEASUREMENTS)
+        if meas.shape == (nf, ns) and not self.settings.collocated:
+            meas = np.vstack([meas, np.zeros((len(ACTUATED_EDGE_MEASUREMENTS), ns))])
+        if meas.shape != (len(MEASUREMENTS), ns):
+            need = f"({len(MEASUREMENTS)}, {ns})" + ("" if self.settings.collocated else f" or ({nf}, {ns})")
+            raise MeasurementError(f"measurements must have shape {need}, got {meas.shape}")
         if not np.isfinite(meas).all():
             i, j = np.argwhere(~np.isfinite(meas))[0]
             raise MeasurementError(
                 f"measurement {MEASUREMENTS[i]}[{j + 1}] = {float(meas[i, j])!r} is not finite; the controller "
                 "refuses it (it would turn every load into NaN)")
-        return (self._meas_map @ meas.ravel()).reshape(-1, 6)  # y = [Z(0), X] per mode
+        return meas
+
+    def _modal(self, meas: np.ndarray, held: np.ndarray) -> np.ndarray:
+        y = (self._meas_map @ meas[:self._rows].ravel()).reshape(-1, self._m)
+        if self._m == 10:
+            y[:, 6:9] += held * self._y1_load   # the loads that shaped the sampled edge values
+        return y
 
     def _synthesize(self, U: np.ndarray) -> np.ndarray:
         return (self._load_map @ U.ravel()).reshape(3, -1)
@@ -250,13 +294,14 @@ class PlateControllerCore:
         """Take the first sample (observers stay as they are) and return the loads ``(3, Ns)``.
 
         May be called again before the first :meth:`step` (a newer first sample).
+        The plant has held no load yet, so the first ``Y(1)`` is formed with zero loads.
         """
-        y = self._measure(meas)
-        n = self._n
-        self._buf[:, n:n + 6] = y
+        y = self._modal(self._check(meas), np.zeros_like(self._U))
+        n, m = self._n, self._m
+        self._buf[:, n:n + m] = y
         if self.settings.control_enabled:
-            for k, m in enumerate(self.modes):
-                self._U[k] = m.Gs @ self._buf[k, :n] + m.Gy @ y[k]
+            for k, md in enumerate(self.modes):
+                self._U[k] = md.Gs @ self._buf[k, :n] + md.Gy @ y[k]
         self.started = True
         self.loads = self._synthesize(self._U)
         return self.loads.copy()
@@ -265,24 +310,25 @@ class PlateControllerCore:
         """Advance every observer by ``dt`` to the new sample ``meas`` and return the new loads ``(3, Ns)``.
 
         The loads returned by the previous call (or by :meth:`start`) are the
-        ones the plant held during the step. A :class:`MeasurementError` leaves
-        the controller unchanged.
+        ones the plant held during the step (and while ``meas`` was sampled).
+        A :class:`MeasurementError` leaves the controller unchanged.
         """
-        y = self._measure(meas)  # validates before any state changes
+        meas = self._check(meas)  # validates before any state changes
         if not self.started:
             self.start(meas)
-        n, buf = self._n, self._buf
-        buf[:, n + 6:n + 12] = y
-        buf[:, n + 12:] = self._U
+        n, m, buf = self._n, self._m, self._buf
+        y = self._modal(meas, self._U)
+        buf[:, n + m:n + 2 * m] = y
+        buf[:, n + 2 * m:] = self._U
         if self.settings.control_enabled:
-            for k, m in enumerate(self.modes):
-                out = m.step_matrix @ buf[k]
+            for k, md in enumerate(self.modes):
+                out = md.step_matrix @ buf[k]
                 buf[k, :n] = out[:n]
                 self._U[k] = out[n:]
         else:
-            for k, m in enumerate(self.modes):
-                buf[k, :n] = m.observer.step_matrix @ buf[k]
-        buf[:, n:n + 6] = y
+            for k, md in enumerate(self.modes):
+                buf[k, :n] = md.observer.step_matrix @ buf[k]
+        buf[:, n:n + m] = y
         self.steps += 1
         self.loads = self._synthesize(self._U)
         return self.loads.copy()
@@ -290,9 +336,9 @@ class PlateControllerCore:
     # ------------------------------------------------------------------ diagnostics
     def modal_fields(self):
         """Each mode's estimated ModalFields (``eq:w1``) on its observer grid."""
-        n = self._n
-        return [m.observer.fields(state=self._buf[k, :n], u=np.concatenate([self._buf[k, n:n + 6], self._U[k]]))
-                for k, m in enumerate(self.modes)]
+        n, m = self._n, self._m
+        return [md.observer.fields(state=self._buf[k, :n], u=np.concatenate([self._buf[k, n:n + m], self._U[k]]))
+                for k, md in enumerate(self.modes)]
 
     def estimated_fields(self) -> np.ndarray:
         """Estimated ``w, alpha, beta`` at ``(x_i, y_j)``: shape ``(3, Nxf, Ns)``."""

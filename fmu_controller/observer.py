@@ -10,7 +10,12 @@ applied at x = 1::
     Yh(0) = C Z(0) + D X,   Zh(1) = riemann_input(U, Yh(1), alpha_h(1)),
     alpha_h(1) = x2 + int_0^1 (rh + sh)/2 dx     (x2 measured)
 
-(``X`` in ``F13 X``, ``F23 X`` and ``Yh(0)`` is the measured one.) On the grid
+(``X`` in ``F13 X``, ``F23 X`` and ``Yh(0)`` is the measured one.) The
+collocated variant (``x1_condition="collocated"``, ``docs/collocated.md``)
+also measures the actuated edge and uses ``Zh(1) = riemann_input(U, Y(1),
+alpha(1))`` with the measured outgoing wave ``Y(1)`` and ``alpha(1)``, so its
+measurement vector is ``y = [Z(0), X, Y(1), alpha(1)]`` (10 values) instead of
+``y = [Z(0), X]`` (6). On the grid
 ``x_j = j/nx`` the transport terms use the upwind-biased differences of
 :func:`fmu_controller.modal_sim.upwind_derivative` and the integrals the cell
 rule of :func:`~fmu_controller.modal_sim.cumulative_weights`, the same
@@ -50,10 +55,10 @@ class MeasurementError(ValueError):
     """A measurement or input the observer refuses (NaN, Inf, wrong shape)."""
 
 
-def _finite3(name: str, v) -> np.ndarray:
+def _finite3(name: str, v, size: int = 3) -> np.ndarray:
     a = np.asarray(v, dtype=float).reshape(-1)
-    if a.shape != (3,):
-        raise MeasurementError(f"{name} = {v!r} must have 3 entries")
+    if a.shape != (size,):
+        raise MeasurementError(f"{name} = {v!r} must have {size} entries")
     if not np.all(np.isfinite(a)):
         raise MeasurementError(f"{name} = {a!r} contains NaN or Inf; the observer refuses it "
                                "(a non-finite measurement would make every estimate and control NaN)")
@@ -90,9 +95,13 @@ class ModalObserver:
 
     Notes
     -----
-    Inputs of the continuous-time system, in this order: ``u = [Z(0) (3), X (3), U (3)]``.
+    Inputs of the continuous-time system, in this order: ``u = [y, U (3)]`` with the
+    measurement ``y = [Z(0) (3), X (3)]``, or ``y = [Z(0), X, Y(1) (3), alpha(1)]``
+    for the collocated variant (``n_meas`` = 6 or 10 values).
     ``A``, ``B`` (``s' = A s + B u``) and the maps to the full grids
-    (``v = P_s s + P_u u``, ``v = [Zh.ravel(), Yh.ravel(), Xh]``) are attributes.
+    (``v = P_s s + P_u u``, ``v = [Zh.ravel(), Yh.ravel(), Xh]``) are attributes, as
+    are the maps ``Y1_s, Y1_u`` and ``a1_s, a1_u`` of the ``Y(1)`` and ``alpha(1)``
+    that the condition at x = 1 uses (the estimates, or the measurements).
     """
 
     def __init__(
@@ -138,9 +147,11 @@ class ModalObserver:
         self.Pp = kernels.P_plus(self.x)      # (N, 3, 3)
         self.Pm = kernels.P_minus(self.x)
         self.Lx = self.design.Lx(params)
+        self.collocated = self.design.x1_condition == "collocated"
+        self.n_meas = 10 if self.collocated else 6
         self._build()
         # one buffer [s; y_prev; y_next; U] feeds the step matrix: no allocation per step
-        self._buf = np.zeros(self.n_state + 15)
+        self._buf = np.zeros(self.n_state + 2 * self.n_meas + 3)
         self._have_prev = False
         self.dt: float | None = None
         self.hold: Hold = hold
@@ -153,7 +164,9 @@ class ModalObserver:
         x = self.x
         self.N = N
         self.n_state = 6 * nx + 3
-        self.n_input = 9
+        nm = self.n_meas
+        self.n_input = nm + 3
+        iU = slice(nm, nm + 3)             # columns of U in u = [y, U]
         self.n_full = 6 * N + 3
         self.sl_Z = slice(0, 3 * nx)
         self.sl_Y = slice(3 * nx, 6 * nx)
@@ -184,7 +197,7 @@ class ModalObserver:
         zs, ys, xs = slice(0, 3 * N), slice(3 * N, 6 * N), slice(6 * N, 6 * N + 3)
         # right-hand side on the full vector v = [Zh, Yh, Xh] (Lv) and on the inputs (Lu)
         Lv = np.zeros((self.n_full, self.n_full))
-        Lu = np.zeros((self.n_full, 9))
+        Lu = np.zeros((self.n_full, self.n_input))
         for c in range(3):
             Lv[c * N:(c + 1) * N, c * N:(c + 1) * N] += m.lam[c] * Dz
             Lv[3 * N + c * N:3 * N + (c + 1) * N, 3 * N + c * N:3 * N + (c + 1) * N] -= m.lam[c] * Dy
@@ -215,32 +228,47 @@ class ModalObserver:
                         + [6 * N, 6 * N + 1, 6 * N + 2])
         self._rows = rows
         Ps = np.zeros((self.n_full, self.n_state))
-        Pu = np.zeros((self.n_full, 9))
+        Pu = np.zeros((self.n_full, self.n_input))
         Ps[rows, np.arange(self.n_state)] = 1.0
         for c in range(3):               # Yh(0) = C Z(0) + D X (measured)
             Pu[3 * N + c * N, 0:3] = m.C[c]
             Pu[3 * N + c * N, 3:6] = m.D[c]
-        # Zh(1) = RU U + RY Yh(1) + Ra alpha_h(1)
-        RU, RY, Ra = self._x1_map()
-        a_v = np.zeros(self.n_full)          # alpha_h(1) - x2 on v
-        a_v[N:2 * N] += 0.5 * self.weights
-        a_v[4 * N:5 * N] += 0.5 * self.weights
-        z1 = [c * N + nx for c in range(3)]
-        y1 = [3 * N + c * N + nx for c in range(3)]
-        # alpha_h(1) contains rh(1) = Zh(1)[1] through the quadrature: solve the 3x3 loop
-        a_s, a_u = a_v @ Ps, a_v @ Pu
-        a_u = a_u + np.eye(9)[4]             # + x2 (measured)
-        a_z1 = a_v[z1]
-        Mloop = np.eye(3) - np.outer(Ra, a_z1)
-        Es = np.linalg.solve(Mloop, RY @ Ps[y1] + np.outer(Ra, a_s))
-        Eu = np.linalg.solve(Mloop, RY @ Pu[y1] + np.outer(Ra, a_u) + RU @ np.eye(9)[6:9])
-        Ps[z1], Pu[z1] = Es, Eu
+        self._fill_x1(Ps, Pu, iU)
         self.P_s, self.P_u = Ps, Pu
-        self._alpha1_s = a_s + a_z1 @ Es
-        self._alpha1_u = a_u + a_z1 @ Eu
         Lr = Lv[rows]
         self.A = Lr @ Ps
         self.B = Lr @ Pu + Lu[rows]
+
+    def _fill_x1(self, Ps: np.ndarray, Pu: np.ndarray, iU: slice) -> None:
+        """Rows of ``Zh(1)`` in ``Ps``, ``Pu`` and the maps of the ``Y(1)``, ``alpha(1)`` used at x = 1.
+
+        ``Zh(1) = RU U + RY Y1 + Ra a1``. The paper's variants use the estimates
+        ``Y1 = Yh(1)``, ``a1 = alpha_h(1) = x2 + int_0^1 (rh + sh)/2 dx``; since
+        ``alpha_h(1)`` contains ``rh(1) = Zh(1)[1]`` through the quadrature,
+        the 3x3 loop is solved here. The collocated variant uses the measured
+        ``Y(1)``, ``alpha(1)`` (``y[6:9]``, ``y[9]``): no loop.
+        """
+        N, nx, eye = self.N, self.nx, np.eye(self.n_input)
+        RU, RY, Ra = self._x1_map()
+        z1 = [c * N + nx for c in range(3)]
+        y1 = [3 * N + c * N + nx for c in range(3)]
+        a_v = np.zeros(self.n_full)          # alpha_h(1) - x2 on v
+        a_v[N:2 * N] += 0.5 * self.weights
+        a_v[4 * N:5 * N] += 0.5 * self.weights
+        if self.collocated:
+            self.Y1_s, self.Y1_u = np.zeros((3, self.n_state)), eye[6:9].copy()
+            self.a1_s, self.a1_u = np.zeros(self.n_state), eye[9].copy()
+            Ps[z1] = 0.0
+            Pu[z1] = RU @ eye[iU] + RY @ self.Y1_u + np.outer(Ra, self.a1_u)
+            return
+        a_s, a_u = a_v @ Ps, a_v @ Pu + eye[4]     # + x2 (measured)
+        a_z1 = a_v[z1]
+        Mloop = np.eye(3) - np.outer(Ra, a_z1)
+        Es = np.linalg.solve(Mloop, RY @ Ps[y1] + np.outer(Ra, a_s))
+        Eu = np.linalg.solve(Mloop, RY @ Pu[y1] + np.outer(Ra, a_u) + RU @ eye[iU])
+        Ps[z1], Pu[z1] = Es, Eu
+        self.Y1_s, self.Y1_u = Ps[y1].copy(), Pu[y1].copy()
+        self.a1_s, self.a1_u = a_s + a_z1 @ Es, a_u + a_z1 @ Eu
 
     def _x1_map(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``Zh(1) = RU U + RY Yh(1) + Ra alpha_h(1)`` for the chosen variant."""
@@ -254,7 +282,8 @@ class ModalObserver:
             RU = np.diag([h1 / m.b, 2.0, 2.0])
             Ra = np.array([h1, 0.0, -2.0 * m.k])
             return RU, R1, Ra
-        # the verified Riemann form of the physical condition (riemann_input is linear)
+        # the verified Riemann form of the physical condition (riemann_input is linear);
+        # "collocated" applies it to the measured Y(1), alpha(1)
         RU = np.column_stack([m.riemann_input(*np.eye(3)[i], np.zeros(3), 0.0) for i in range(3)])
         RY = np.column_stack([m.riemann_input(0.0, 0.0, 0.0, np.eye(3)[i], 0.0) for i in range(3)])
         Ra = m.riemann_input(0.0, 0.0, 0.0, np.zeros(3), 1.0)
@@ -264,8 +293,8 @@ class ModalObserver:
     def discretize(self, dt: float, hold: Hold = "foh") -> None:
         """Build the exact propagator for the sample time ``dt``.
 
-        ``s_next = Phi s + G0 y_prev + G1 y_next + GU U`` with ``y = (Z(0), X)``
-        sampled at the two ends of the step and ``U`` held on it.
+        ``s_next = Phi s + G0 y_prev + G1 y_next + GU U`` with the measurement
+        ``y`` sampled at the two ends of the step and ``U`` held on it.
         """
         try:
             dt = float(dt)
@@ -275,22 +304,22 @@ class ModalObserver:
             raise ParameterError(f"dt = {dt!r} must be a positive finite number")
         if hold not in ("foh", "zoh"):
             raise ParameterError(f"hold = {hold!r} must be 'foh' or 'zoh'")
-        n, A, B = self.n_state, self.A, self.B
-        By, BU = B[:, :6], B[:, 6:]
+        n, nm, A, B = self.n_state, self.n_meas, self.A, self.B
+        By, BU = B[:, :nm], B[:, nm:]
         # augmented matrix: [s; y0; U; dy/dt] with dy/dt = (y1 - y0)/dt held
-        nb = n + 6 + 3 + 6
+        nb = n + nm + 3 + nm
         Maug = np.zeros((nb, nb))
         Maug[:n, :n] = A * dt
-        Maug[:n, n:n + 6] = By * dt
-        Maug[:n, n + 6:n + 9] = BU * dt
-        Maug[n:n + 6, n + 9:] = np.eye(6) * dt       # y(t) = y0 + t dy
+        Maug[:n, n:n + nm] = By * dt
+        Maug[:n, n + nm:n + nm + 3] = BU * dt
+        Maug[n:n + nm, n + nm + 3:] = np.eye(nm) * dt       # y(t) = y0 + t dy
         # the exponential dominates a warm start: cache it, keyed by the matrix itself
         Ex = cached_arrays("propagator", cache_key(Maug.tobytes()), lambda: {"Ex": sla.expm(Maug)},
                            self._cache_dir)[0]["Ex"]
         Phi = Ex[:n, :n]
-        Gy = Ex[:n, n:n + 6]
-        GU = Ex[:n, n + 6:n + 9]
-        Gd = Ex[:n, n + 9:] / dt                      # coefficient of (y1 - y0)
+        Gy = Ex[:n, n:n + nm]
+        GU = Ex[:n, n + nm:n + nm + 3]
+        Gd = Ex[:n, n + nm + 3:] / dt                 # coefficient of (y1 - y0)
         if hold == "foh":
             G0, G1 = Gy - Gd, Gd
         else:
@@ -314,13 +343,8 @@ class ModalObserver:
         self._buf[:self.n_state] = s
 
     @property
-    def _y_prev(self) -> np.ndarray | None:
-        n = self.n_state
-        return self._buf[n:n + 6].copy() if self._have_prev else None
-
-    @property
     def _U_prev(self) -> np.ndarray:
-        return self._buf[self.n_state + 12:].copy()
+        return self._buf[self.n_state + 2 * self.n_meas:].copy()
 
     def reset(self, state: np.ndarray | None = None) -> None:
         """Set the observer state (zero by default) and forget the last measurement and input."""
@@ -329,49 +353,55 @@ class ModalObserver:
             self.state = state
         self._have_prev = False
 
-    def initialize(self, Z0, X) -> None:
+    def measurement(self, Z0, X, Y1=None, alpha1=None) -> np.ndarray:
+        """The measurement vector ``y`` of this observer, checked (finite, right sizes).
+
+        ``Y1`` (outgoing wave at x = 1) and ``alpha1`` are required by the
+        collocated variant and refused by the others.
+        """
+        parts = [_finite3("Z(0)", Z0), _finite3("X", X)]
+        if self.collocated:
+            if Y1 is None or alpha1 is None:
+                raise MeasurementError("the collocated observer needs the measured Y(1) and alpha(1)")
+            parts += [_finite3("Y(1)", Y1), _finite3("alpha(1)", alpha1, 1)]
+        elif Y1 is not None or alpha1 is not None:
+            raise MeasurementError(f"x1_condition = {self.design.x1_condition!r} takes no measurement at x = 1")
+        return np.concatenate(parts)
+
+    def initialize(self, Z0, X, Y1=None, alpha1=None) -> None:
         """Record the first measurement (time t0); the estimate stays as it is."""
-        n = self.n_state
-        self._buf[n:n + 3] = _finite3("Z(0)", Z0)
-        self._buf[n + 3:n + 6] = _finite3("X", X)
+        self._start(self.measurement(Z0, X, Y1, alpha1))
+
+    def _start(self, y: np.ndarray) -> None:
+        """Record the checked first sample ``y`` (see :meth:`measurement`)."""
+        n, nm = self.n_state, self.n_meas
+        self._buf[n:n + nm] = y
         self._have_prev = True
 
-    def _load(self, Z0, X, U=None) -> None:
-        """Write the new sample (and U) into the buffer, refusing non-finite or misshaped values.
+    def _load(self, y: np.ndarray, U=None) -> None:
+        """Write the new sample ``y`` (checked by :meth:`measurement`) and U into the buffer.
 
-        On refusal the buffer (state, last sample, held input) is left as it was.
+        A refused U leaves the buffer (state, last sample, held input) as it was.
         """
-        n = self.n_state
+        n, nm = self.n_state, self.n_meas
         buf = self._buf
-        saved = buf[n + 6:].copy()
-        try:
-            buf[n + 6:n + 9] = Z0
-            buf[n + 9:n + 12] = X
-            if U is not None:
-                buf[n + 12:] = U
-            ok = math.isfinite(float(buf[n + 6:].sum()))
-        except (ValueError, TypeError):
-            ok = False
-        if not ok:
-            buf[n + 6:] = saved
-            _finite3("Z(0)", Z0), _finite3("X", X)       # raise the specific MeasurementError
-            if U is not None:
-                _finite3("U", U)
-            raise MeasurementError(f"measurement Z(0) = {Z0!r}, X = {X!r} (U = {U!r}) refused")
+        if U is not None:
+            buf[n + 2 * nm:] = _finite3("U", U)
+        buf[n + nm:n + 2 * nm] = y
         if not self._have_prev:
-            buf[n:n + 6] = buf[n + 6:n + 12]
+            buf[n:n + nm] = y
             self._have_prev = True
 
     def _advance(self, M: np.ndarray) -> np.ndarray:
         """``M @ buf``; then the state and the previous sample move on."""
-        n = self.n_state
+        n, nm = self.n_state, self.n_meas
         buf = self._buf
         out = M @ buf          # (matmul beats np.dot(..., out=) for this size)
         buf[:n] = out[:n]
-        buf[n:n + 6] = buf[n + 6:n + 12]
+        buf[n:n + nm] = buf[n + nm:n + 2 * nm]
         return out
 
-    def step(self, Z0, X, U) -> np.ndarray:
+    def step(self, Z0, X, U, Y1=None, alpha1=None) -> np.ndarray:
         """Advance the estimate over one sample time.
 
         Parameters
@@ -380,6 +410,9 @@ class ModalObserver:
             Measurement at the *end* of the step.
         U : array_like (3,)
             Physical input ``(U1, U2, U3)`` applied (held) during the step.
+        Y1, alpha1 : array_like (3,), float
+            Collocated variant only: the measured ``Y(1)`` and ``alpha(1)`` at
+            the end of the step.
 
         Returns
         -------
@@ -393,21 +426,16 @@ class ModalObserver:
         """
         if self.dt is None:
             raise RuntimeError("call discretize(dt) (or pass dt=...) before step()")
-        self._load(Z0, X, U)
+        U = _finite3("U", U)
+        self._load(self.measurement(Z0, X, Y1, alpha1), U)
         self._advance(self.step_matrix)
         return self.state
 
     # ------------------------------------------------------------------ estimates
-    def _u(self, Z0=None, X=None, U=None) -> np.ndarray:
-        n = self.n_state
-        u = np.concatenate([self._buf[n:n + 6], self._buf[n + 12:]])   # last sample, last input
-        if Z0 is not None:
-            u[0:3] = _finite3("Z(0)", Z0)
-        if X is not None:
-            u[3:6] = _finite3("X", X)
-        if U is not None:
-            u[6:9] = _finite3("U", U)
-        return u
+    def _u(self) -> np.ndarray:
+        """``u = [y, U]`` of the last sample and the last applied input."""
+        n, nm = self.n_state, self.n_meas
+        return np.concatenate([self._buf[n:n + nm], self._buf[n + 2 * nm:]])
 
     def full(self, state: np.ndarray | None = None, u: np.ndarray | None = None) -> np.ndarray:
         """Full-grid vector ``[Zh.ravel(), Yh.ravel(), Xh]`` (boundary nodes filled in)."""
@@ -419,7 +447,7 @@ class ModalObserver:
         """``(Zh (3, nx+1), Yh (3, nx+1), Xh (3,))`` on the full grid.
 
         By default from the current state, the last measurement and the last
-        applied input; ``u = [Z(0), X, U]`` overrides them.
+        applied input; ``u = [y, U]`` overrides them.
         """
         v = self.full(state, u)
         N = self.N
@@ -428,10 +456,11 @@ class ModalObserver:
                 v[..., 6 * N:])
 
     def alpha1(self, state=None, u=None) -> np.ndarray:
-        """``alpha_h(1) = x2 + int_0^1 (rh + sh)/2 dx`` (measured x2)."""
+        """The ``alpha(1)`` of the condition at x = 1: ``alpha_h(1) = x2 + int_0^1 (rh + sh)/2 dx``
+        (measured x2), or the measured ``alpha(1)`` for the collocated variant."""
         s = self.state if state is None else np.asarray(state, dtype=float)
         u = self._u() if u is None else np.asarray(u, dtype=float)
-        return s @ self._alpha1_s + u @ self._alpha1_u
+        return s @ self.a1_s + u @ self.a1_u
 
     def fields(self, state=None, u=None, use_measured_X: bool = False,
                primitive: Literal["grid", "trapezoid"] = "grid") -> ModalFields:
@@ -548,16 +577,22 @@ def run_on_plant(observer: ModalObserver, plant, s0: np.ndarray, t_end: float, d
             return np.zeros(3)
         return np.asarray(u(t) if callable(u) else u, dtype=float)
 
+    def sample(s, U):
+        # what the observer measures; the collocated one also sees Y(1), alpha(1) at x = 1
+        Z0, X = plant.measurement(s)
+        x1 = (plant.Y1(s), plant.alpha1(s, U)) if observer.collocated else ()
+        return observer.measurement(Z0, X, *x1)
+
     s = np.asarray(s0, dtype=float).copy()
-    Z0, X = plant.measurement(s)
-    observer.initialize(Z0, X)
     ts, errs, Xt, Us = [], [], [], []
     U = u_at(0.0)
+    y = sample(s, U)
+    observer._start(y)
     e0 = None
     for k in range(nsteps + 1):
         if k % store_every == 0 or k == nsteps:
             Zp, Yp, Xp = plant.unpack(s, U)
-            Zh, Yh, Xh = observer.estimate(u=np.concatenate([Z0, X, U]))
+            Zh, Yh, Xh = observer.estimate(u=np.concatenate([y, U]))
             dZ, dY = plant_on_obs(Zp) - Zh, plant_on_obs(Yp) - Yh
             e = math.sqrt(float(((dZ**2).sum(0) + (dY**2).sum(0)) @ w))
             e0 = e if e0 is None else e0
@@ -568,7 +603,8 @@ def run_on_plant(observer: ModalObserver, plant, s0: np.ndarray, t_end: float, d
         if k == nsteps:
             break
         s = plant.step(s, U, dt)
-        Z0, X = plant.measurement(s)
-        observer.step(Z0, X, U)
+        y = sample(s, U)
+        observer._load(y, U)
+        observer._advance(observer.step_matrix)
         U = u_at((k + 1) * dt)
     return EstimationRun(t=np.array(ts), error=np.array(errs), X_tilde=np.array(Xt), U=np.array(Us))

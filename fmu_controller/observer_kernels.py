@@ -83,7 +83,7 @@ __all__ = [
 SOLVER_VERSION = "observer-kernels-1"
 
 #: The conditions at x = 1 that can be imposed on the kernels (see :func:`x1_condition`).
-X1_CONDITIONS = ("corrected", "no_alpha", "paper")
+X1_CONDITIONS = ("corrected", "no_alpha", "paper", "collocated")
 
 
 @dataclass(frozen=True)
@@ -96,8 +96,11 @@ class ObserverDesign:
         Output-injection gains ``L1, L2, L3 > 0`` (``eq_lx``): the estimate of
         ``X`` converges like ``exp(-L1 t/sqrt(eps))``, ``exp(-L2 t/sqrt(mu1))``,
         ``exp(-L3 t/sqrt(mu2))``.
-    x1_condition : {"corrected", "no_alpha", "paper"}
+    x1_condition : {"corrected", "no_alpha", "paper", "collocated"}
         Which condition at ``x = 1`` the observer and its kernels use.
+        ``"collocated"`` is the robust variant of ``docs/collocated.md``: the
+        observer's condition at x = 1 takes the measured ``Y(1)`` and
+        ``alpha(1)``, so ``Z~(1) = 0`` and the kernel condition is ``N(1,y) = 0``.
         ``"corrected"`` (default) is the one derived in ``docs/observer.md``:
         true ``R1 = diag(-k1(1)/k2(1), -1, -1)`` and the ``alpha~(1)`` term
         absorbed into the kernel condition. ``"no_alpha"`` keeps the true R1
@@ -147,11 +150,15 @@ def x1_condition(model: RiemannModel, condition: str = "corrected") -> tuple[np.
     ``E = B e2^T / 2`` is what the kernel condition at x = 1 uses. For
     ``"no_alpha"`` and ``"paper"``, B (and E) are returned as zero: those
     variants ignore alpha~(1) in the kernels; ``"paper"`` also uses the
-    paper's ``h2`` instead of ``-k1(1)/k2(1)``.
+    paper's ``h2`` instead of ``-k1(1)/k2(1)``. For ``"collocated"`` the
+    observer uses the measured ``Y(1)``, ``alpha(1)``, so ``Y~(1)`` and
+    ``alpha~(1)`` do not enter: ``R1 = B = E = 0`` (``docs/collocated.md``).
     """
     if condition not in X1_CONDITIONS:
         raise ParameterError(f"x1_condition = {condition!r} must be one of {X1_CONDITIONS}")
     K1, K2 = float(model.k1(1.0)), float(model.k2(1.0))
+    if condition == "collocated":
+        return np.zeros((3, 3)), np.zeros(3), np.zeros((3, 3))
     if condition == "paper":
         e = math.exp(-model.g1)
         h2 = -e / (2.0 - e)

@@ -4,13 +4,16 @@ In Riemann variables the law is (``eq_Uin`` with estimates, ``eq_U1nob``..``eq_U
 
     U_in = int_0^1 K(1,y) Zh(y) dy + int_0^1 L(1,y) Yh(y) dy + Phi(1) X        (X measured)
 
-and the physical inputs are ``(U1, U2, U3) = RiemannModel.physical_input(U_in, Yh(1), alpha_h(1))``
+and the physical inputs are ``(U1, U2, U3) = RiemannModel.physical_input(U_in, Y1, a1)``
 (the inverse of the observer's own condition at x = 1, so that ``Zh(1) = U_in``).
-``Zh(1)`` sits inside the quadrature and ``alpha_h(1)`` contains ``rh(1)``, so the
+``Y1, a1`` are the estimates ``Yh(1), alpha_h(1)`` in the paper's design, and the
+measured ``Y(1), alpha(1)`` in the collocated design (``docs/collocated.md``): every
+pointwise term at x = 1 is then a measurement, the integrals use the estimates.
+``Zh(1)`` sits inside the quadrature (and ``alpha_h(1)`` contains ``rh(1)``), so the
 law is an implicit linear equation in U; it is solved once, and the control is
-the linear map ``U = Gs s + Gy (Z(0), X)`` of the observer state ``s`` and the
-current measurement. The sums over modes (``eq:hatU1``: U1, U2 from n = 1, U3
-from n = 0) belong to the controller FMU, not here.
+the linear map ``U = Gs s + Gy y`` of the observer state ``s`` and the current
+measurement ``y`` (:meth:`ModalObserver.measurement`). The sums over modes
+(``eq:hatU1``: U1, U2 from n = 1, U3 from n = 0) belong to the controller FMU, not here.
 
 The quadrature weights ``Kz, Ky (3, 3, nx+1)`` and ``Kx = Phi(1)`` come from
 :class:`fmu_controller.state_feedback.StateFeedbackLaw` on the observer grid
@@ -23,7 +26,7 @@ import scipy.linalg as sla
 
 from fmu_plate.parameters import ParameterError
 
-from .observer import ModalObserver, _finite3
+from .observer import ModalObserver
 
 __all__ = ["OutputFeedback"]
 
@@ -60,25 +63,23 @@ class OutputFeedback:
                 raise ParameterError(f"{name} contains NaN or Inf")
         self.observer = observer
         self.Kz, self.Ky, self.Kx = Kz, Ky, Kx
-        m = observer.model
-        # U_in on (s, u), u = [Z(0), X, U]: full grids from the observer maps
+        m, nm = observer.model, observer.n_meas
+        # U_in on (s, u), u = [y, U]: full grids from the observer maps
         Grow = np.hstack([Kz.reshape(3, 3 * N), Ky.reshape(3, 3 * N), np.zeros((3, 3))])
         Uin_s = Grow @ observer.P_s
         Uin_u = Grow @ observer.P_u
         Uin_u[:, 3:6] += Kx                                   # Phi(1) X, X measured
-        y1 = [3 * N + c * N + (N - 1) for c in range(3)]
-        Y1_s, Y1_u = observer.P_s[y1], observer.P_u[y1]
-        a_s, a_u = observer._alpha1_s, observer._alpha1_u
-        # physical_input(Z1, Y1, a1) = P1 Z1 + P2 Y1 + p3 a1 (linear, from the verified riemann.py)
+        # physical_input(Z1, Y1, a1) = P1 Z1 + P2 Y1 + p3 a1 (linear, from the verified riemann.py),
+        # with the Y(1), alpha(1) of the observer's condition at x = 1 (estimated or measured)
         P1 = np.stack([m.physical_input(e, np.zeros(3), 0.0) for e in np.eye(3)], axis=1)
         P2 = np.stack([m.physical_input(np.zeros(3), e, 0.0) for e in np.eye(3)], axis=1)
         p3 = m.physical_input(np.zeros(3), np.zeros(3), 1.0)
-        Ms = P1 @ Uin_s + P2 @ Y1_s + np.outer(p3, a_s)
-        Mu = P1 @ Uin_u + P2 @ Y1_u + np.outer(p3, a_u)
-        # U appears on the right through Zh(1) and alpha_h(1): U = Ms s + My y + MU U
-        H = np.linalg.inv(np.eye(3) - Mu[:, 6:9])
+        Ms = P1 @ Uin_s + P2 @ observer.Y1_s + np.outer(p3, observer.a1_s)
+        Mu = P1 @ Uin_u + P2 @ observer.Y1_u + np.outer(p3, observer.a1_u)
+        # U appears on the right through Zh(1) (and alpha_h(1)): U = Ms s + My y + MU U
+        H = np.linalg.inv(np.eye(3) - Mu[:, nm:nm + 3])
         self.Gs = H @ Ms
-        self.Gy = H @ Mu[:, 0:6]
+        self.Gy = H @ Mu[:, :nm]
         self._dt_built = None
         self._build_step()
 
@@ -92,31 +93,30 @@ class OutputFeedback:
         if ob.dt is None:
             self.step_matrix = None
             return
-        n = ob.n_state
+        n, nm = ob.n_state, ob.n_meas
         # [s_new; U_new] = S @ [s; y_prev; y_new; U_applied]
-        S = np.zeros((n + 3, n + 15))
+        S = np.zeros((n + 3, n + 2 * nm + 3))
         S[:n] = ob.step_matrix
         S[n:] = self.Gs @ ob.step_matrix
-        S[n:, n + 6:n + 12] += self.Gy
+        S[n:, n + nm:n + 2 * nm] += self.Gy
         self.step_matrix = np.ascontiguousarray(S)
         self._dt_built = ob.dt
 
     # ------------------------------------------------------------------ running
-    def control(self, Z0, X, state: np.ndarray | None = None) -> np.ndarray:
+    def control(self, Z0, X, state: np.ndarray | None = None, Y1=None, alpha1=None) -> np.ndarray:
         """``(U1, U2, U3)`` from the observer state and the current measurement."""
         s = self.observer.state if state is None else np.asarray(state, dtype=float)
-        y = np.concatenate([_finite3("Z(0)", Z0), _finite3("X", X)])
-        return self.Gs @ s + self.Gy @ y
+        return self.Gs @ s + self.Gy @ self.observer.measurement(Z0, X, Y1, alpha1)
 
-    def initialize(self, Z0, X) -> np.ndarray:
+    def initialize(self, Z0, X, Y1=None, alpha1=None) -> np.ndarray:
         """Record the first measurement and return the first control ``(U1, U2, U3)``."""
         ob = self.observer
-        ob.initialize(Z0, X)
-        U = self.control(Z0, X)
-        ob._buf[ob.n_state + 12:] = U
+        ob.initialize(Z0, X, Y1, alpha1)
+        U = self.control(Z0, X, None, Y1, alpha1)
+        ob._buf[ob.n_state + 2 * ob.n_meas:] = U
         return U
 
-    def step(self, Z0, X) -> np.ndarray:
+    def step(self, Z0, X, Y1=None, alpha1=None) -> np.ndarray:
         """Advance the observer over one sample (with the control held since the last call) and
         return the control for the next sample.
 
@@ -124,6 +124,9 @@ class OutputFeedback:
         ----------
         Z0, X : array_like (3,)
             The measurement at the end of the step (the new sample).
+        Y1, alpha1 : array_like (3,), float
+            Collocated design only: the measured ``Y(1)`` and ``alpha(1)`` at the
+            end of the step (``Y(1)`` formed with the load held during the step).
 
         Returns
         -------
@@ -141,9 +144,9 @@ class OutputFeedback:
             if ob.dt is None:
                 raise RuntimeError("discretize the observer (observer.discretize(dt)) before step()")
             self._build_step()
-        ob._load(Z0, X)              # U in the buffer is the one applied since the last call
+        ob._load(ob.measurement(Z0, X, Y1, alpha1))   # U in the buffer: applied since the last call
         U = ob._advance(self.step_matrix)[ob.n_state:]
-        ob._buf[ob.n_state + 12:] = U
+        ob._buf[ob.n_state + 2 * ob.n_meas:] = U
         return U
 
     @property
@@ -156,24 +159,41 @@ class OutputFeedback:
         """Continuous-time matrix of plant + observer + law, state ``[s_plant; s_observer]``.
 
         ``plant`` is a :class:`fmu_controller.modal_sim.RiemannPlant` with
-        ``input="physical"`` (any grid); only its measurement ``(Z(0), X)`` and
-        its input enter the observer.
+        ``input="physical"`` (any grid); only its measurement ``y`` and its
+        input enter the observer.
         """
+        Cy, Dy = self._plant_measurement(plant)
+        ob = self.observer
+        npl, no, nm = plant.n_state, ob.n_state, ob.n_meas
+        By, BU = ob.B[:, :nm], ob.B[:, nm:]
+        if np.any(Dy):
+            # the plant's alpha(1) holds r(1) = Z(1) through its quadrature: U = Ks s + Ko s_observer
+            H = np.linalg.inv(np.eye(3) - self.Gy @ Dy)
+            Ks, Ko = H @ self.Gy @ Cy, H @ self.Gs
+            BU = BU + By @ Dy
+        else:
+            Ks, Ko = self.Gy @ Cy, self.Gs
+        A = np.zeros((npl + no, npl + no))
+        A[:npl, :npl] = plant.A + plant.B @ Ks
+        A[:npl, npl:] = plant.B @ Ko
+        A[npl:, :npl] = By @ Cy + BU @ Ks
+        A[npl:, npl:] = ob.A + BU @ Ko
+        return A
+
+    def _plant_measurement(self, plant) -> tuple[np.ndarray, np.ndarray]:
+        """``y = Cy s + Dy U`` of a physical-input RiemannPlant, in the observer's layout."""
         if getattr(plant, "input", None) != "physical":
             raise ParameterError("the plant must take physical inputs (RiemannPlant(..., input='physical'))")
-        ob = self.observer
-        npl, no = plant.n_state, ob.n_state
-        Cy = np.zeros((6, npl))
+        npl, nm = plant.n_state, self.observer.n_meas
+        Cy, Dy = np.zeros((nm, npl)), np.zeros((nm, 3))
         for c in range(3):
             Cy[c, c * plant.nx] = 1.0              # Z(0) is the first Z node of each component
         Cy[3:6, plant.sl_X] = np.eye(3)
-        By, BU = ob.B[:, 0:6], ob.B[:, 6:9]
-        A = np.zeros((npl + no, npl + no))
-        A[:npl, :npl] = plant.A + plant.B @ self.Gy @ Cy
-        A[:npl, npl:] = plant.B @ self.Gs
-        A[npl:, :npl] = By @ Cy + BU @ self.Gy @ Cy
-        A[npl:, npl:] = ob.A + BU @ self.Gs
-        return A
+        if self.observer.collocated:
+            Cy[6:9] = plant.Y1(np.eye(npl)).T       # Y(1): the last Y node of each component
+            a = plant._alpha1_row()
+            Cy[9], Dy[9] = a @ plant.P_s, a @ plant.P_u
+        return Cy, Dy
 
     def closed_loop_X(self, plant, t_end: float, dt: float = 0.02, A: np.ndarray | None = None
                       ) -> tuple[np.ndarray, np.ndarray]:

@@ -14,6 +14,12 @@ step; the outputs after the step are the loads for ``t + h``. A master that
 steps the plant first and gives the controller the plant's new outputs before
 its step (Gauss-Seidel, as :mod:`cosim.master` does) applies the loads with no
 delay; a Jacobi master adds one step of delay.
+
+With ``collocated = true`` (the default, ``docs/collocated.md``) the controller
+also reads the actuated-edge inputs ``act_w[j] .. act_beta_t[j]`` and forms the
+outgoing wave at x = 1 with the loads it last output (the ones the plant held
+while it sampled them, for a Gauss-Seidel master); with ``collocated = false``
+it is the paper's design and ignores them (they are still checked for NaN/Inf).
 """
 from __future__ import annotations
 
@@ -25,6 +31,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variab
 from pythonfmu.enums import Fmi2Status
 
 from fmu_controller.controller import MEASUREMENTS, ControllerSettings, MeasurementError, PlateControllerCore
+from fmu_plate.fmu_config import ACTUATED_EDGE_MEASUREMENTS
 from fmu_plate.fmu_config import load_build_config
 from fmu_plate.parameters import PlateParameters
 
@@ -42,7 +49,16 @@ _MEAS_DOC = {
     "beta": "twisting rotation beta(t, 0, y_j) [rad]",
     "beta_t": "rotation rate beta_t(t, 0, y_j) [rad/s]",
     "beta_x": "beta_x(t, 0, y_j) [rad per chord]",
+    "act_w": "transverse displacement w(t, 1, y_j) at the actuated edge [dimensionless, length/chord]; "
+             "read by no design (for completeness of the edge state)",
+    "act_w_t": "velocity w_t(t, 1, y_j) at the actuated edge [1/s, dimensionless length]; collocated design",
+    "act_alpha": "bending rotation alpha(t, 1, y_j) at the actuated edge [rad]; collocated design",
+    "act_alpha_t": "rotation rate alpha_t(t, 1, y_j) at the actuated edge [rad/s]; collocated design",
+    "act_beta": "twisting rotation beta(t, 1, y_j) at the actuated edge [rad]; read by no design (for "
+                "completeness of the edge state)",
+    "act_beta_t": "rotation rate beta_t(t, 1, y_j) at the actuated edge [rad/s]; collocated design",
 }
+assert tuple(_MEAS_DOC) == MEASUREMENTS and MEASUREMENTS[-6:] == ACTUATED_EDGE_MEASUREMENTS
 _PLATE_DOC = {
     "eps": "design model: eps = rho h/(k'G h), translational inertia over shear stiffness [dimensionless]",
     "mu1": "design model: mu1 = rho I1, rotary inertia of alpha [dimensionless]",
@@ -63,17 +79,18 @@ class PlateController(Fmi2Slave):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        defaults = PlateParameters()
+        defaults = ControllerSettings()     # the defaults are defined once, there
         for name in _PLATE_DOC:
-            setattr(self, name, getattr(defaults, name))
-        self.N = 3
-        self.delta1 = self.delta2 = self.delta3 = 5.0
-        self.l1 = self.l2 = self.l3 = 5.0
-        self.control_enabled = True
-        self.observer_nx = 50
-        self.kernel_dx = 0.01
+            setattr(self, name, getattr(defaults.params, name))
+        self.N = defaults.N
+        self.delta1, self.delta2, self.delta3 = defaults.delta
+        self.l1, self.l2, self.l3 = defaults.l
+        self.control_enabled = defaults.control_enabled
+        self.collocated = defaults.collocated
+        self.observer_nx = defaults.observer_nx
+        self.kernel_dx = defaults.kernel_dx
         self.core: PlateControllerCore | None = None
-        self._meas = np.zeros((9, NS))
+        self._meas = np.zeros((len(MEASUREMENTS), NS))
         self._loads = np.zeros((3, NS))
         self._fields = np.zeros((3, NXF, NS))
         self._energy = 0.0
@@ -97,6 +114,9 @@ class PlateController(Fmi2Slave):
                                         f"converges like exp(-L{i} t/{root[i - 1]}) [1/s]", **par))
         self.register_variable(Boolean("control_enabled", description="true: apply the output feedback; "
                                        "false: observer runs, loads are zero (open loop) [-]", **par))
+        self.register_variable(Boolean("collocated", description="true: robust design that also reads the "
+                                       "actuated-edge inputs act_* (outgoing wave and alpha at x = 1 measured); "
+                                       "false: the paper's design, free-edge measurements only [-]", **par))
         self.register_variable(Integer("observer_nx", description="cells of each mode's observer grid on "
                                        "(0,1); finer is more accurate and slower [-]", **par))
         self.register_variable(Real("kernel_dx", description="grid step of the backstepping kernels "
@@ -189,7 +209,8 @@ class PlateController(Fmi2Slave):
         return ControllerSettings(
             params=params, N=self.N, delta=(self.delta1, self.delta2, self.delta3),
             l=(self.l1, self.l2, self.l3), control_enabled=bool(self.control_enabled), stations=NS,
-            field_rows=NXF, observer_nx=self.observer_nx, kernel_dx=self.kernel_dx)
+            field_rows=NXF, observer_nx=self.observer_nx, kernel_dx=self.kernel_dx,
+            collocated=bool(self.collocated))
 
     def exit_initialization_mode(self) -> None:
         # Invalid parameters raise here with a message that names them (fmi2Error to the host).

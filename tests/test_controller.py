@@ -11,41 +11,71 @@ from fmu_controller.state_feedback import StateFeedbackLaw
 from fmu_plate import ParameterError, PlateParameters
 
 FAST = dict(N=2, stations=9, observer_nx=16, kernel_dx=0.04, delta=(2.0, 2.0, 2.0), l=(20.0, 20.0, 20.0))
+#: Rows of MEASUREMENTS that are sine series in y (w, alpha and their rates, at both edges).
+SINE = {"w", "w_t", "w_x", "alpha", "alpha_t", "alpha_x", "act_w", "act_w_t", "act_alpha", "act_alpha_t"}
 
 
-@pytest.fixture(scope="module")
-def core():
-    return PlateControllerCore(ControllerSettings(**FAST), dt=1e-3)
+@pytest.fixture(scope="module", params=[False, True], ids=["paper", "collocated"])
+def core(request):
+    return PlateControllerCore(ControllerSettings(**FAST, collocated=request.param), dt=1e-3)
 
 
 def _station_values(core, rng):
-    """Sampled modal sums n <= N with known coefficients, in MEASUREMENTS order."""
+    """Sampled modal sums n <= N with known coefficients, in MEASUREMENTS order (15 rows)."""
     N, y, L = core.settings.N, core.transform.y, core.settings.params.L
     n = np.arange(N + 1)
-    c = rng.normal(size=(9, N + 1))
-    c[:6, 0] = 0.0  # w, alpha: sine modes, n = 0 is absent
+    c = rng.normal(size=(len(MEASUREMENTS), N + 1))
     sin = np.sin(np.outer(n, np.pi * y / L))
     cos = np.cos(np.outer(n, np.pi * y / L))
-    meas = np.vstack([c[:6] @ sin, c[6:] @ cos])
-    return c, meas
+    rows = []
+    for k, name in enumerate(MEASUREMENTS):
+        if name in SINE:
+            c[k, 0] = 0.0  # sine modes: n = 0 is absent
+        rows.append(c[k] @ (sin if name in SINE else cos))
+    return c, np.array(rows)
 
 
 def test_modal_measurements_recover_the_modes(core):
     c, meas = _station_values(core, np.random.default_rng(1))
-    Z0, X = core.modal_measurements(meas)
+    held = np.random.default_rng(7).normal(size=(core.settings.N + 1, 3))
+    y = core.modal_measurements(meas, held)
     p = core.settings.params
     i = {name: k for k, name in enumerate(MEASUREMENTS)}
     expect_Z0 = np.stack([c[i["w_x"]] + np.sqrt(p.eps) * c[i["w_t"]],
                           c[i["alpha_x"]] + np.sqrt(p.mu1) * c[i["alpha_t"]],
                           c[i["beta_x"]] + np.sqrt(p.mu2) * c[i["beta_t"]]], axis=1)
     expect_X = np.stack([c[i["w"]], c[i["alpha"]], c[i["beta"]]], axis=1)
-    np.testing.assert_allclose(Z0, expect_Z0, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(X, expect_X, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(y[:, :3], expect_Z0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(y[:, 3:6], expect_X, rtol=0, atol=1e-12)
+    if not core.settings.collocated:
+        assert y.shape == (core.settings.N + 1, 6)
+        return
+    # Y(1) through the x = 1 conditions w_x = alpha + U1/b, alpha_x = U2, beta_x = -k alpha + U3,
+    # with the loads that were held (docs/collocated.md, section 2)
+    from fmu_controller.riemann import RiemannModel
+    for n in range(core.settings.N + 1):
+        m = RiemannModel(p, n)
+        a1 = c[i["act_alpha"], n]
+        U1, U2, U3 = held[n]
+        w_x, alpha_x, beta_x = a1 + U1 / m.b, U2, U3 - m.k * a1
+        expect_Y1 = [float(m.k2(1.0)) * (w_x - m.se * c[i["act_w_t"], n]),
+                     alpha_x - m.s1 * c[i["act_alpha_t"], n], beta_x - m.s2 * c[i["act_beta_t"], n]]
+        np.testing.assert_allclose(y[n, 6:9], expect_Y1, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(y[n, 9], a1, rtol=0, atol=1e-12)
+
+
+def test_paper_design_takes_the_free_edge_rows_alone():
+    c = PlateControllerCore(ControllerSettings(**FAST, collocated=False), dt=1e-3)
+    _, meas = _station_values(c, np.random.default_rng(8))
+    np.testing.assert_array_equal(c.modal_measurements(meas[:9]), c.modal_measurements(meas))
+    cc = PlateControllerCore(ControllerSettings(**FAST, collocated=True), dt=1e-3)
+    with pytest.raises(MeasurementError, match=r"shape \(15, 9\), got \(9, 9\)"):
+        cc.start(meas[:9])
 
 
 def test_zero_measurements_give_zero_loads(core):
     core.reset()
-    zero = np.zeros((9, core.settings.stations))
+    zero = np.zeros((len(MEASUREMENTS), core.settings.stations))
     assert np.all(core.start(zero) == 0.0)
     for _ in range(5):
         assert np.all(core.step(zero) == 0.0)
@@ -60,16 +90,19 @@ def test_fast_step_equals_the_per_mode_output_feedback(core):
     core.reset()
     loads = [core.start(samples[0])] + [core.step(m) for m in samples[1:]]
     refs = []
+    cond = "collocated" if s.collocated else "corrected"
     for n in range(s.N + 1):
-        ob = ModalObserver(s.params, n, ObserverDesign(s.l), nx=s.observer_nx, dt=1e-3,
+        ob = ModalObserver(s.params, n, ObserverDesign(s.l, x1_condition=cond), nx=s.observer_nx, dt=1e-3,
                            kernel_nx=max(s.observer_nx, 50))
         law = StateFeedbackLaw(feedback_gains(s.params, n, StateFeedbackDesign(s.delta), dx=s.kernel_dx), ob.x)
         refs.append(OutputFeedback.from_law(ob, law))
+    held = np.zeros((s.N + 1, 3))     # the modal loads the plant held while each sample was taken
     for k, m in enumerate(samples):
-        Z0, X = core.modal_measurements(m)
-        U = np.array([ref.initialize(Z0[n], X[n]) if k == 0 else ref.step(Z0[n], X[n])
+        y = core.modal_measurements(m, held)
+        U = np.array([(ref.initialize if k == 0 else ref.step)(*np.split(y[n], [3, 6, 9])[:2 + 2 * s.collocated])
                       for n, ref in enumerate(refs)])
         np.testing.assert_allclose(loads[k], core._synthesize(U), rtol=1e-12, atol=1e-15)
+        held = U
     assert np.max(np.abs(loads[-1])) > 0
 
 
@@ -101,8 +134,13 @@ def test_nan_measurement_is_refused_and_changes_nothing(core):
     bad[4, 3] = np.inf
     with pytest.raises(MeasurementError, match="not finite"):
         core.step(bad)
+    bad = m.copy()
+    bad[MEASUREMENTS.index("act_beta_t"), 2] = -np.inf     # refused by both designs
+    with pytest.raises(MeasurementError, match=r"act_beta_t\[3\] = -inf is not finite"):
+        core.step(bad)
     after = core.get_state()
     assert np.array_equal(before["buf"], after["buf"]) and after["steps"] == before["steps"]
+    assert np.array_equal(before["U"], after["U"])
 
 
 def test_disabled_control_estimates_but_outputs_zero():
@@ -123,6 +161,7 @@ def test_disabled_control_estimates_but_outputs_zero():
     (dict(delta=(1.0, 0.0, 1.0)), "delta2 = 0.0 must be > 0"),
     (dict(l=(1.0, 1.0, -2.0)), "L3"),
     (dict(control_enabled="yes"), "control_enabled"),
+    (dict(collocated=1), "collocated = 1 must be a bool"),
     (dict(kernel_dx=0.5), "kernel_dx"),
 ])
 def test_bad_settings_are_refused(kwargs, match):

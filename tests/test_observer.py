@@ -228,3 +228,72 @@ def test_output_feedback_refuses_nan(cache, gains_cache):
     np.testing.assert_array_equal(of.observer.state, state)
     with pytest.raises(ParameterError, match="shape"):
         OutputFeedback(of.observer, of.Kz[:, :, :-1], of.Ky, of.Kx)
+
+
+# --------------------------------------------------------------------------- the collocated design
+COLLOCATED = dict(x1_condition="collocated")
+
+
+@pytest.mark.parametrize("n", [0, 1, 3])
+def test_collocated_finite_time_estimation(n, cache):
+    """With Y(1), alpha(1) measured the error has no reflection at x = 1: Z~(1) = 0 (docs/collocated.md)."""
+    obs, plant = _observer(n, cache, **COLLOCATED), _plant(n)
+    run = run_on_plant(obs, plant, paper_initial_state(plant.model, NX), 4.0 * SE, 0.002, store_every=5)
+    assert run.error_at(0.5 * SE) > 0.1
+    assert run.max_error_after(2.5 * SE) <= 1e-3               # measured 5e-5 .. 5e-4
+    assert run.t_settle(1e-3) <= 2.0 * SE                      # measured 1.60 .. 1.64 sqrt(eps)
+    np.testing.assert_allclose(run.fitted_X_rates(floor=1e-4), ObserverDesign().rates(P), rtol=0.05)
+
+
+def test_collocated_condition_at_x1_is_the_measured_wave(cache):
+    """Zh(1) = riemann_input(U, Y(1), alpha(1)) with the measured values, whatever the state."""
+    obs = _observer(2, cache, **COLLOCATED)
+    rng = np.random.default_rng(11)
+    y = obs.measurement(*rng.normal(size=(3, 3)), rng.normal())
+    U = rng.normal(size=3)
+    Zh, _, _ = obs.estimate(state=rng.normal(size=obs.n_state), u=np.concatenate([y, U]))
+    np.testing.assert_allclose(Zh[:, -1], obs.model.riemann_input(*U, y[6:9], y[9]), rtol=1e-13, atol=1e-14)
+    assert obs.alpha1(u=np.concatenate([y, U])) == y[9]
+
+
+def test_collocated_observer_needs_the_x1_measurements(cache):
+    obs = _observer(1, cache, **COLLOCATED)
+    with pytest.raises(MeasurementError, match="needs the measured Y"):
+        obs.initialize(np.ones(3), np.ones(3))
+    with pytest.raises(MeasurementError, match=r"alpha\(1\).*NaN or Inf"):
+        obs.measurement(np.ones(3), np.ones(3), np.ones(3), np.nan)
+    with pytest.raises(MeasurementError, match="takes no measurement at x = 1"):
+        _observer(1, cache).measurement(np.ones(3), np.ones(3), np.ones(3), 0.0)
+
+
+def _abscissa(of, plant_nx):
+    return float(np.linalg.eigvals(of.closed_loop(_plant(of.observer.n, nx=plant_nx))).real.max())
+
+
+@pytest.mark.parametrize("n", [1, 3])
+@pytest.mark.parametrize("delta", [0.5, 1.0])
+def test_collocated_assigns_the_rate_on_finer_plants(n, delta, cache, gains_cache):
+    """Continuous closed loop, plants 2x and 4x finer than the 50-cell observer: abscissa <= -0.95 delta.
+
+    The paper's design is unstable on the 4x plant (+0.013, docs/observer.md section 7).
+    """
+    obs = ModalObserver(P, n, ObserverDesign(l=(20.0,) * 3, **COLLOCATED), nx=NX, cache_dir=cache)
+    g = feedback_gains(P, n, StateFeedbackDesign((delta,) * 3), dx=0.01, cache_dir=gains_cache)
+    of = OutputFeedback.from_law(obs, StateFeedbackLaw(g, obs.x))
+    for plant_nx in (2 * NX, 4 * NX):
+        assert _abscissa(of, plant_nx) <= -0.95 * delta          # measured -delta to 4 digits
+
+
+def test_collocated_control_uses_measured_pointwise_terms(cache, gains_cache):
+    """U = physical_input(U_in, Y(1), alpha(1)) with the measured Y(1), alpha(1); integrals on the estimates."""
+    obs = ModalObserver(P, 3, ObserverDesign(l=(20.0,) * 3, **COLLOCATED), nx=NX, cache_dir=cache)
+    g = feedback_gains(P, 3, StateFeedbackDesign((2.0,) * 3), dx=0.01, cache_dir=gains_cache)
+    of = OutputFeedback.from_law(obs, StateFeedbackLaw(g, obs.x))
+    rng = np.random.default_rng(12)
+    obs.reset(rng.normal(size=obs.n_state))
+    Z0, X, Y1, a1 = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3), rng.normal()
+    U = of.control(Z0, X, None, Y1, a1)
+    Zh, Yh, _ = obs.estimate(u=np.concatenate([obs.measurement(Z0, X, Y1, a1), U]))
+    law_in = np.einsum("icj,cj->i", of.Kz, Zh) + np.einsum("icj,cj->i", of.Ky, Yh) + of.Kx @ X
+    np.testing.assert_allclose(Zh[:, -1], law_in, rtol=1e-11, atol=1e-12)
+    np.testing.assert_allclose(obs.model.physical_input(law_in, Y1, a1), U, rtol=1e-11, atol=1e-12)

@@ -180,3 +180,26 @@ def test_bad_solver_arguments():
         solve_observer_kernels(P, -1)
     with pytest.raises(ParameterError, match="x1_condition"):
         observer_kernels(P, 1, "nope", use_cache=False)
+
+
+# --------------------------------------------------------------------------- the collocated condition
+def test_collocated_condition_is_N_zero_at_x1():
+    """Z~(1) = 0 (measured Y(1), alpha(1)): R1 = B = E = 0 and N(1, y) = 0 (docs/collocated.md)."""
+    m = RiemannModel(P, 1)
+    R1, B, E = x1_condition(m, "collocated")
+    assert not R1.any() and not B.any() and not E.any()
+    sol = solve_observer_kernels(P, 1, "collocated", nx=40)
+    assert np.all(sol.Nb == 0.0)
+    np.testing.assert_allclose(sol.N[-1, :-1], 0.0, rtol=0, atol=1e-13)   # the corner (1,1) is on a jump line
+    # the corner mismatch is then the diagonal datum alone
+    lam = np.array(P.speeds)
+    jp = next(j for j in sol.jumps if (j.i, j.j) == (0, 1))
+    assert jp.value == pytest.approx(m.Gzz(1.0)[0, 1] / (lam[0] - lam[1]), rel=1e-14)
+
+
+@pytest.mark.parametrize("n", [1, 3])
+def test_collocated_kernels_converge_at_second_order(n):
+    grids = np.array([16, 32, 64])
+    errs = _l1_error(n, "collocated", grids, 128)
+    slope = -np.polyfit(np.log(grids), np.log(errs), 1)[0]
+    assert slope > 1.8, (errs, slope)
