@@ -304,6 +304,11 @@ def main(argv: list[str] | None = None) -> int:
         result["carriers"][f"nx={nx}"] = carriers(model, IC_FILTER_CUTOFF)
         result["families"][f"nx={nx}"] = family_shares(model, IC_FILTER_CUTOFF)
     result["dispersion_k1_nx8"] = dispersion()
+    omegas = np.array([7.0, 60.0, 90.0, 349.0])  # dominant mode; w outlier branch; beta branch top (nx = 8)
+    result["genalpha_decay_rate_per_s"] = {
+        f"rho_inf={r:g}": dict(zip((f"{o:g} rad/s" for o in omegas),
+                                   (-np.log(np.abs(genalpha_root(1j * omegas, DT, r))) / DT).tolist()))
+        for r in (0.0, 0.5)}
     result["remedies"] = evaluate()
     result["smooth_grid_convergence_t10"] = smooth_convergence()
     if args.x_refinement:
@@ -329,6 +334,9 @@ def main(argv: list[str] | None = None) -> int:
     for fam, rows in result["dispersion_k1_nx8"].items():
         print(f"   {fam:5s} " + "  ".join(f"{r['kx_over_pi_N']:.2f}:{r['rel_error_vs_2x']:+.0e}" for r in rows[::4]))
     print("3. Remedies, open loop, default grid (nx = 8), dt = 1 ms")
+    for label, rates in result["genalpha_decay_rate_per_s"].items():
+        print(f"   gen-alpha {label} decay rate at dt = 1 ms: "
+              + ", ".join(f"{o}: {v:.1e} /s" for o, v in rates.items()))
     print(f"   {'remedy':22s} {'edge change t=10':>16s} {'grid conv t=10':>14s} {'same cutoff':>11s} "
           f"{'growth Omega_a':>14s} {'growth mech':>12s} {'rel. change':>11s} {'unresolved t=10':>15s}")
     for name, r in result["remedies"].items():

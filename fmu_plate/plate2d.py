@@ -243,7 +243,9 @@ class PlateGrid:
     within 1 % of the twice-finer grid (``benchmarks/plant.py`` prints the
     table). The y error is second order (Q1 dispersion); the x error does not
     fall monotonically, because the paper's initial state violates the edge
-    conditions and so launches derivative jumps that the grid disperses.
+    conditions and so launches derivative jumps that the grid disperses
+    (``docs/plate_initial_state.md`` measures the unresolved part and the
+    ``ic_filter`` option that removes it).
     """
 
     nx: int = 8
