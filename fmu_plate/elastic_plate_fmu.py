@@ -24,8 +24,8 @@ are fixed at build time by ``build_config.json``, see :mod:`fmu_plate.fmu_config
 
 Initialization builds the discretization (3 to 4 s at the default grid, an
 eigen-decomposition per y-transform block). Outputs are computed on request and
-cached until the state changes: a step costs tens of microseconds, the edge outputs (both edges
-from one product) about as much, the field outputs
+cached until the state changes: a step costs tens of microseconds, the outputs of each edge
+about as much (the actuated edge is computed only when one of its outputs is read), the field outputs
 about a hundred microseconds and the two energies a few milliseconds (they need
 the whole field), so read ``energy`` at output intervals rather than every step.
 
@@ -282,11 +282,10 @@ class ElasticPlate(Fmi2Slave):
         if model is None or state is None:
             self._buf[self._vr_of(kind)] = 0.0  # before initialization: nothing computed yet
             return
-        if kind in (_EDGE, _ACT):  # one product gives both edges: refresh both
-            free, act = model.edge_output_arrays(state)
-            self._buf[self._edge_vr] = free.ravel()
-            self._buf[self._act_vr] = act.ravel()
-            self._stale[_EDGE] = self._stale[_ACT] = False
+        if kind == _EDGE:
+            self._buf[self._edge_vr] = model.edge_output_array(state).ravel()
+        elif kind == _ACT:  # its own product: a host that reads only the free edge does not pay for it
+            self._buf[self._act_vr] = model.actuated_edge_output_array(state).ravel()
         elif kind == _ENERGY:
             self._buf[self._energy_vr] = model.energies(state)
         elif kind == _FIELD:

@@ -907,10 +907,14 @@ class PlateModel:
             rest = np.setdiff1d(np.arange(ny + 1), kidx)
             self._T_rest = np.concatenate([T_sin[rest], T_cos[rest]])
         # edge rows in the padded layout: q_w, v_w, q_a, v_a, q_b, v_b at x = 0 (free
-        # edge), then the same at x = 1 (actuated edge), so that one product gives both
+        # edge), and the same rows at x = 1 (actuated edge). One product per edge:
+        # the batched product costs in proportion to its rows (measured 54 us for 6,
+        # 104 us for 12 at the default grid), so a joint product would save nothing,
+        # and it would change the free-edge values by rounding depending on whether
+        # the actuated edge is read too.
         at_node = np.array([0, N, n1, N + n1, 2 * n1, N + 2 * n1])
-        edge_rows = np.concatenate([at_node, at_node + n1 - 1])
-        self._C_edge = np.ascontiguousarray(self._V_re[:, edge_rows, :])
+        self._C_edge = np.ascontiguousarray(self._V_re[:, at_node, :])
+        self._C_edge_act = np.ascontiguousarray(self._V_re[:, at_node + n1 - 1, :])
 
     def _mode_wavenumbers(self, Q: np.ndarray, n_fields: int) -> np.ndarray:
         """x-wavenumber of each eigenmode (columns of the position part ``Q``).
@@ -1217,41 +1221,63 @@ class PlateModel:
         zr = np.ascontiguousarray(state.z).view(float)
         return np.matmul(self._V_re, zr[..., None])[..., 0]
 
+    def _edge_traces(self, state: PlateState, C: np.ndarray) -> np.ndarray:
+        """Transformed edge values ``(n_blocks, rows)`` for the rows of ``C`` (see ``_build``)."""
+        if state.z.shape != self._lam.shape:
+            raise PlateInputError(f"state has shape {state.z.shape}, expected {self._lam.shape}")
+        zr = np.ascontiguousarray(state.z).view(float)
+        return np.matmul(C, zr[..., None])[..., 0]
+
+    def _free_edge_from(self, e: np.ndarray) -> np.ndarray:
+        """(9, Ns) free-edge measurements from the x = 0 traces q_w, v_w, q_a, v_a, q_b, v_b."""
+        out = np.empty((9, self.grid.stations))
+        sine = self._S_st @ e[:, :4]  # w, w_t, alpha, alpha_t
+        cosine = self._C_st @ np.stack([e[:, 4], e[:, 5], self._dy * e[:, 2]], axis=1)  # beta, beta_t, alpha_y
+        out[0], out[1], out[2], out[3], out[4] = sine[:, 0], sine[:, 1], sine[:, 2], sine[:, 2], sine[:, 3]
+        out[5] = 0.0  # alpha_x = 0 on the free edge
+        out[6], out[7], out[8] = cosine[:, 0], cosine[:, 1], -cosine[:, 2]  # beta_x = -alpha_y
+        return out
+
+    def _actuated_edge_from(self, e: np.ndarray) -> np.ndarray:
+        """(6, Ns) actuated-edge measurements from the x = 1 traces (same layout)."""
+        sine = self._S_st @ e[:, :4]  # w, w_t, alpha, alpha_t: sine space
+        cosine = self._C_st @ e[:, 4:6]  # beta, beta_t: cosine space
+        return np.concatenate([sine.T, cosine.T])
+
     @_blas_single
     def edge_output_arrays(self, state: PlateState) -> tuple[np.ndarray, np.ndarray]:
-        """Free-edge and actuated-edge measurements from one product.
+        """Free-edge and actuated-edge measurements, from one reconstruction of the edge traces.
+
+        Each edge is one batched product (see ``_build``); the results are
+        bit-identical to :meth:`edge_output_array` and
+        :meth:`actuated_edge_output_array`.
 
         Returns
         -------
         free : ndarray, (9, Ns)
-            At (0, y_j), in :data:`fmu_plate.fmu_config.EDGE_MEASUREMENTS` order.
+            At (0, y_j), in :data:`fmu_plate.fmu_config.EDGE_MEASUREMENTS` order
+            (as :meth:`edge_output_array`).
         actuated : ndarray, (6, Ns)
             At (1, y_j), in :data:`fmu_plate.fmu_config.ACTUATED_EDGE_MEASUREMENTS`
-            order: w, w_t, alpha, alpha_t (sine space), beta, beta_t (cosine space).
+            order (as :meth:`actuated_edge_output_array`).
         """
-        zr = np.ascontiguousarray(state.z).view(float)
-        e = np.matmul(self._C_edge, zr[..., None])[..., 0]  # (n_blocks, 12): x = 0, then x = 1
-        sine = self._S_st @ e[:, [0, 1, 2, 3, 6, 7, 8, 9]]  # w, w_t, alpha, alpha_t at x = 0, 1
-        cosine = self._C_st @ np.stack([e[:, 4], e[:, 5], self._dy * e[:, 2], e[:, 10], e[:, 11]], axis=1)
-        free = np.empty((9, self.grid.stations))
-        free[0], free[1], free[2], free[3], free[4] = sine[:, 0], sine[:, 1], sine[:, 2], sine[:, 2], sine[:, 3]
-        free[5] = 0.0  # alpha_x = 0 on the free edge
-        free[6], free[7], free[8] = cosine[:, 0], cosine[:, 1], -cosine[:, 2]  # beta_x = -alpha_y
-        act = np.stack([sine[:, 4], sine[:, 5], sine[:, 6], sine[:, 7], cosine[:, 3], cosine[:, 4]])
-        return free, act
+        return (self._free_edge_from(self._edge_traces(state, self._C_edge)),
+                self._actuated_edge_from(self._edge_traces(state, self._C_edge_act)))
 
+    @_blas_single
     def edge_output_array(self, state: PlateState) -> np.ndarray:
         """The free-edge measurements as an array (9, Ns) in :attr:`EdgeOutputs.NAMES` order."""
-        return self.edge_output_arrays(state)[0]
+        return self._free_edge_from(self._edge_traces(state, self._C_edge))
 
+    @_blas_single
     def actuated_edge_output_array(self, state: PlateState) -> np.ndarray:
         """The actuated-edge measurements as an array (6, Ns).
 
-        w, w_t, alpha, alpha_t, beta, beta_t at (1, y_j), in
-        :data:`fmu_plate.fmu_config.ACTUATED_EDGE_MEASUREMENTS` order (the FMU's
-        ``act_<name>[j]``); see :meth:`edge_output_arrays`.
+        w, w_t, alpha, alpha_t (sine space in y), beta, beta_t (cosine space) at
+        (1, y_j), in :data:`fmu_plate.fmu_config.ACTUATED_EDGE_MEASUREMENTS` order
+        (the FMU's ``act_<name>[j]``). Both edges at once: :meth:`edge_output_arrays`.
         """
-        return self.edge_output_arrays(state)[1]
+        return self._actuated_edge_from(self._edge_traces(state, self._C_edge_act))
 
     def edge_outputs(self, state: PlateState) -> EdgeOutputs:
         """The free-edge measurements at the stations."""

@@ -348,7 +348,7 @@ def test_blow_up_is_reported_not_passed_on():
 
 # --------------------------------------------------------------------------- actuated edge (issue 11)
 def test_actuated_edge_outputs_are_the_fields_at_x_1():
-    """act_* rows are w, w_t, alpha, alpha_t, beta, beta_t at (1, y_j); one product gives both edges."""
+    """act_* rows are w, w_t, alpha, alpha_t, beta, beta_t at (1, y_j); the two-edge call is bit-identical."""
     grid = PlateGrid(nx=4, x_order=3, ny_per_station=2, stations=9)
     model = PlateModel(PAPER, grid)
     rng = np.random.default_rng(11)
