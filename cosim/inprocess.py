@@ -29,8 +29,8 @@ class InProcessResult:
         The plant's ``Omega_a``.
     energy_hat : ndarray (nt,)
         The controller's estimate of it.
-    edge : ndarray (nt, 9, Ns)
-        Free-edge measurements.
+    edge : ndarray (nt, 15, Ns)
+        Free-edge then actuated-edge measurements (the controller's inputs).
     loads : ndarray (nt, 3, Ns)
         Loads U1, U2, U3 applied from each recorded time on.
     info : dict
@@ -52,6 +52,7 @@ def run_inprocess(
     grid: PlateGrid | None = None,
     damping: float = 0.0,
     ic_scale: float = 1.0,
+    ic_smooth: bool = False,
     record_every: int = 10,
     energies: bool = True,
 ) -> InProcessResult:
@@ -66,8 +67,9 @@ def run_inprocess(
         The controller (paper defaults).
     stop, step : float
         Final time and sample time [s].
-    grid, damping, ic_scale
-        The plant's grid, Kelvin-Voigt damping and initial-state scale.
+    grid, damping, ic_scale, ic_smooth
+        The plant's grid, Kelvin-Voigt damping, initial-state scale and choice
+        (the paper's state, or the smooth compatible one).
     record_every : int
         Record every k-th step (and the first sample).
     energies : bool
@@ -83,7 +85,7 @@ def run_inprocess(
     plant = PlateModel(plant_params, grid, damping=damping, dt_max=step)
     core = PlateControllerCore(settings, dt=step)
     t_init = _time.perf_counter() - t0
-    state = plant.initial_state(ic_scale)
+    state = plant.initial_state(ic_scale, smooth=ic_smooth)
     n_steps = int(round(stop / step))
     T, E, Eh, edge_log, load_log = [], [], [], [], []
 
@@ -95,13 +97,13 @@ def run_inprocess(
             E.append(plant.energy(state))
             Eh.append(core.estimated_energy())
 
-    y = plant.edge_output_array(state)
+    y = np.vstack(plant.edge_output_arrays(state))
     u = core.start(y)
     record(0, y, u)
     t_loop = _time.perf_counter()
     for k in range(1, n_steps + 1):
         state = plant.step(state, step, u[0], u[1], u[2])
-        y = plant.edge_output_array(state)
+        y = np.vstack(plant.edge_output_arrays(state))
         u = core.step(y)
         if k % record_every == 0:
             record(k, y, u)

@@ -1,14 +1,19 @@
 """The paper's closed loop through both FMUs, with its figures.
 
 ``python -m cosim.paper_scenario`` builds ``dist/ElasticPlate.fmu`` and
-``dist/PlateController.fmu`` (if they are not up to date), runs
+``dist/PlateController.fmu`` (if they are not up to date) and runs four loops on the
+paper's undamped plate from the paper's initial state:
 
-* the open loop: ``control_enabled = false`` (the observer runs, the loads are zero), and
-* the closed loop: the paper's parameters, ``delta = 5``, observer gains ``5``, and
-* the same closed loop on a plate with a little Kelvin-Voigt damping (``1e-3``),
+* the open loop: ``control_enabled = false`` (the observer runs, the loads are zero);
+* the paper's design (``collocated = false``) at the paper's gains, ``delta = 5``,
+  observer gains ``5``;
+* the collocated design (``docs/collocated.md``, the default) at the paper's gains;
+* the collocated design at ``delta = 1``;
 
-for 10 s at a 1 ms communication step with :mod:`cosim.master`, and writes the
-paper's figures (PNG) and the recorded results (``.npz``) to ``results/paper/``.
+and, with ``--damping D > 0``, a fifth: the paper's design on a plate with Kelvin-Voigt
+damping D. Each runs 10 s at a 1 ms communication step with :mod:`cosim.master`; the
+paper's figures (PNG, drawn from the collocated run at the paper's gains) and the
+recorded results (``.npz``) go to ``results/paper/``.
 """
 from __future__ import annotations
 
@@ -49,12 +54,15 @@ class ScenarioResult:
     Attributes
     ----------
     runs : dict of CosimResult
-        ``"open_loop"`` (control off), ``"closed_loop"`` (the paper's undamped
-        plate) and ``"closed_loop_damped"`` (Kelvin-Voigt damping in the plant).
+        ``"open_loop"`` (control off), ``"paper_design"`` (the paper's design),
+        ``"collocated"`` (the collocated design, same gains), ``"collocated_delta1"``
+        (``delta = 1``), all on the paper's undamped plate, and with damping
+        ``"paper_design_damped"`` (Kelvin-Voigt damping in the plant).
     fits : dict of DecayFit
-        Energy decay of the closed loops, fitted after ``3.5 sqrt(eps)``.
+        Energy decay of the closed loops, fitted on ``[3.5 sqrt(eps), 8]`` s.
     designed_rate : float
-        The energy rate the design promises (:func:`designed_energy_rate`).
+        The energy rate the design promises at the scenario's gains
+        (:func:`designed_energy_rate`); ``designed_rates`` has it for every closed loop.
     figures : dict
         Figure name to PNG path.
     """
@@ -63,6 +71,7 @@ class ScenarioResult:
     fits: dict[str, DecayFit]
     designed_rate: float
     figures: dict[str, Path] = field(default_factory=dict)
+    designed_rates: dict[str, float] = field(default_factory=dict)
 
     def summary(self) -> dict:
         ratio = {n: float(r["energy"][-1] / r["energy"][0]) for n, r in self.runs.items()}
@@ -71,6 +80,7 @@ class ScenarioResult:
             "fitted_energy_rate": {n: f.rate for n, f in self.fits.items()},
             "fit_windows": {n: [f.t_start, f.t_end] for n, f in self.fits.items()},
             "designed_energy_rate": self.designed_rate,
+            "designed_energy_rates": self.designed_rates,
             "figures": {k: str(v) for k, v in self.figures.items()},
         }
 
@@ -86,14 +96,26 @@ def run_loop(
     plant: dict | None = None,
     controller: dict | None = None,
     progress: bool | None = None,
+    ordering: str = "gauss-seidel",
+    record: Sequence[str] | None = None,
 ) -> CosimResult:
-    """One run of the plate and the controller FMUs through :func:`run_cosimulation`."""
+    """One run of the plate and the controller FMUs through :func:`run_cosimulation`.
+
+    ``plant`` and ``controller`` are further start values (e.g. ``{"ic_smooth": True}``,
+    ``{"collocated": False}``); ``delta``, ``l``, ``control_enabled`` set the controller's.
+    """
     ctrl = {"delta1": delta[0], "delta2": delta[1], "delta3": delta[2],
             "l1": l[0], "l2": l[1], "l3": l[2], "control_enabled": bool(control_enabled)}
     ctrl.update(controller or {})
     return run_cosimulation(fmus["ElasticPlate"], fmus["PlateController"], stop=stop, step=step,
                             plant_start_values=plant or {}, controller_start_values=ctrl,
-                            record_every=record_every, progress=progress)
+                            record=record, record_every=record_every, ordering=ordering, progress=progress)
+
+
+#: Energy fit window of the scenario and of the robustness benchmark: after the observer has
+#: converged and the target's transport part vanished (3.5 sqrt(eps), docs/collocated.md), before
+#: the plate's grid-scale floor (docs/plate_initial_state.md).
+FIT_END = 8.0
 
 
 def run_paper_scenario(
@@ -103,17 +125,16 @@ def run_paper_scenario(
     step: float = 1e-3,
     delta: Sequence[float] = (5.0, 5.0, 5.0),
     l: Sequence[float] = (5.0, 5.0, 5.0),
-    damping: float = 1e-3,
+    damping: float = 0.0,
     show_plot: bool = False,
     progress: bool | None = None,
 ) -> ScenarioResult:
-    """Build the FMUs, run the open and the closed loop, write figures and results.
+    """Build the FMUs, run the open loop and the closed loops, write figures and results.
 
     Parameters
     ----------
     out_dir : path
-        Where the PNG figures, ``open_loop.npz``, ``closed_loop.npz`` and
-        ``summary.json`` go.
+        Where the PNG figures, one ``<run>.npz`` per run and ``summary.json`` go.
     fmu_dir : path
         Where the FMUs are built (only what changed is rebuilt).
     stop, step : float
@@ -121,59 +142,45 @@ def run_paper_scenario(
     delta, l : sequence of 3 floats
         Target decay rates and observer gains (the paper: 5 and 5).
     damping : float
-        Kelvin-Voigt damping of the plant in the third run (the paper's plate
-        has none; without it the loop does not converge, see the README).
+        If > 0, a fifth run: the paper's design on a plate with this Kelvin-Voigt damping
+        (the paper's plate has none; the paper's design converges only with it, see the README).
     show_plot : bool
         Also open the figures in a window (needs a display).
     progress : bool, optional
         Progress bar; default: when stderr is a terminal.
     """
-    import build_fmus  # top-level module of this repository
+    from build_fmus import build  # top-level module of this repository
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    fmus = build_fmus.build(fmu_dir)
+    fmus = build(fmu_dir)
     params = PlateParameters()
-    runs = {
-        "open_loop": run_loop(fmus, delta, l, control_enabled=False, stop=stop, step=step, progress=progress),
-        "closed_loop": run_loop(fmus, delta, l, stop=stop, step=step, progress=progress),
-        "closed_loop_damped": run_loop(fmus, delta, l, stop=stop, step=step, progress=progress,
-                                       plant={"damping": damping}),
+    paper = {"collocated": False}
+    one = (1.0, 1.0, 1.0)
+    plan = {  # name: (delta, controller start values, plant start values)
+        "paper_design": (delta, paper, {}),
+        "collocated": (delta, {"collocated": True}, {}),
+        "collocated_delta1": (one, {"collocated": True}, {}),
     }
+    if damping > 0:
+        plan["paper_design_damped"] = (delta, paper, {"damping": damping})
+    kw = dict(stop=stop, step=step, progress=progress)
+    runs = {"open_loop": run_loop(fmus, delta, l, control_enabled=False, controller=paper, **kw)}
+    for name, (d, ctrl, plant) in plan.items():
+        runs[name] = run_loop(fmus, d, l, controller=ctrl, plant=plant, **kw)
     for name, res in runs.items():
         res.save(out / f"{name}.npz")
-    closed = runs["closed_loop_damped"]
-    # after 3.5 sqrt(eps) the observer has converged and the target state vanished (NOTES 5);
-    # a shorter run (a smoke test) fits its second half
+    designed = {name: designed_energy_rate(params, d, l) for name, (d, _, _) in plan.items()}
+    # after 3.5 sqrt(eps) the observer has converged and the target state vanished; a shorter
+    # run (a smoke test) fits its second half
     t_fit = min(3.5 * math.sqrt(params.eps), stop / 2)
-    fits = {name: fit_decay_rate(res.time, res["energy"], t_start=t_fit, floor=res["energy"][0] * 1e-13)
+    t_end = FIT_END if stop > FIT_END else stop
+    fits = {name: fit_decay_rate(res.time, res["energy"], t_start=t_fit, t_end=t_end,
+                                 floor=res["energy"][0] * 1e-13)
             for name, res in runs.items() if name != "open_loop"}
-    designed = designed_energy_rate(params, delta, l)
-    L = params.L
-    snap = [0.0, 0.5, 1.0, 2.0, 4.0, stop]
-    figs: dict[str, Path] = {}
-    figs["open_loop"] = figures.edge_map(
-        runs["open_loop"], ["w", "alpha", "beta"], [r"$w(t,0,y)$", r"$\alpha(t,0,y)$", r"$\beta(t,0,y)$"], L,
-        "Open loop (U = 0): free-edge response", out / "open_loop.png", symlog=False)
-    tag = f"damping {damping:g}"
-    for name in ("w", "alpha", "beta"):
-        figs[f"closed_{name}"] = figures.field_snapshots(
-            closed, name, L, snap,
-            f"${figures.FIELD_LABELS[name]}(t,x,y)$ under output feedback ({tag}; red: actuated edge x = 1)",
-            out / f"closed_{name}.png")
-    figs["observer_errors"] = figures.observer_errors(
-        closed, L, out / "observer_errors.png", f"Observer errors ({tag}): plant field minus estimate")
-    figs["controls"] = figures.controls(closed, L, out / "controls.png",
-                                        f"Output-feedback boundary loads at x = 1 ({tag})")
-    labels = {"open_loop": "open loop", "closed_loop": "closed loop, undamped plate (the paper's)",
-              "closed_loop_damped": f"closed loop, {tag}"}
-    E0 = {n: float(np.interp(fits[n].t_start, r.time, r["energy"])) for n, r in runs.items() if n in fits}
-    figs["energy"] = figures.energy(
-        [(labels[n], r.time, r["energy"]) for n, r in runs.items()],
-        [(labels[n], fits[n], E0[n]) for n in fits],
-        [("design", designed, fits["closed_loop_damped"].t_start, E0["closed_loop_damped"])],
-        out / "energy.png", f"Energy, delta = {tuple(delta)}, observer gains = {tuple(l)}")
-    res = ScenarioResult(runs=runs, fits=fits, designed_rate=designed, figures=figs)
+    figs = _draw(runs, fits, designed, params.L, stop, delta, l, damping, out)
+    res = ScenarioResult(runs=runs, fits=fits, designed_rate=designed["collocated"], figures=figs,
+                         designed_rates=designed)
     (out / "summary.json").write_text(json.dumps(
         {**res.summary(), "delta": list(delta), "l": list(l), "damping": damping}, indent=1))
     if show_plot:  # pragma: no cover - interactive
@@ -188,6 +195,37 @@ def run_paper_scenario(
     return res
 
 
+def _draw(runs: dict[str, CosimResult], fits: dict[str, DecayFit], designed: dict[str, float], L: float,
+          stop: float, delta: Sequence[float], l: Sequence[float], damping: float, out: Path) -> dict[str, Path]:
+    """The scenario's figures; the field, error and load figures show the collocated run."""
+    snap = [0.0, 0.5, 1.0, 2.0, 4.0, stop]
+    figs: dict[str, Path] = {}
+    figs["open_loop"] = figures.edge_map(
+        runs["open_loop"], ["w", "alpha", "beta"], [r"$w(t,0,y)$", r"$\alpha(t,0,y)$", r"$\beta(t,0,y)$"], L,
+        "Open loop (U = 0): free-edge response", out / "open_loop.png", symlog=False)
+    closed = runs["collocated"]
+    tag = f"collocated design, delta = {tuple(delta)}"
+    for name in ("w", "alpha", "beta"):
+        figs[f"closed_{name}"] = figures.field_snapshots(
+            closed, name, L, snap,
+            f"${figures.FIELD_LABELS[name]}(t,x,y)$ under output feedback ({tag}; red: actuated edge x = 1)",
+            out / f"closed_{name}.png")
+    figs["observer_errors"] = figures.observer_errors(
+        closed, L, out / "observer_errors.png", f"Observer errors ({tag}): plant field minus estimate")
+    figs["controls"] = figures.controls(closed, L, out / "controls.png",
+                                        f"Output-feedback boundary loads at x = 1 ({tag})")
+    labels = {"open_loop": "open loop", "paper_design": "paper's design",
+              "collocated": "collocated design", "collocated_delta1": "collocated design, delta = 1",
+              "paper_design_damped": f"paper's design, plate damping {damping:g}"}
+    E0 = {n: float(np.interp(fits[n].t_start, r.time, r["energy"])) for n, r in runs.items() if n in fits}
+    figs["energy"] = figures.energy(
+        [(labels[n], r.time, r["energy"]) for n, r in runs.items()],
+        [(labels[n], fits[n], E0[n]) for n in fits],
+        [(f"design ({labels[n]})", designed[n], fits[n].t_start, E0[n]) for n in ("collocated", "collocated_delta1")],
+        out / "energy.png", f"Energy on the undamped plate, gains delta = {tuple(delta)}, l = {tuple(l)}")
+    return figs
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(REPO / "results" / "paper"), help="output folder")
@@ -196,7 +234,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--step", type=float, default=1e-3)
     ap.add_argument("--delta", type=float, nargs=3, default=(5.0, 5.0, 5.0))
     ap.add_argument("--gains", type=float, nargs=3, default=(5.0, 5.0, 5.0), help="observer gains l1 l2 l3")
-    ap.add_argument("--damping", type=float, default=1e-3, help="plant damping of the damped closed loop")
+    ap.add_argument("--damping", type=float, default=0.0,
+                    help="if > 0, add a run of the paper's design on a plate with this Kelvin-Voigt damping")
     ap.add_argument("--show", action="store_true", help="show the figures")
     a = ap.parse_args(argv)
     res = run_paper_scenario(a.out, a.fmu_dir, a.stop, a.step, a.delta, a.gains, damping=a.damping,

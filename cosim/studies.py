@@ -584,7 +584,8 @@ def run_inprocess(case: Case, ic_modes: Sequence[int] | str) -> dict:
             delta=(cv.get("delta1", 5.0), cv.get("delta2", 5.0), cv.get("delta3", 5.0)),
             l=(cv.get("l1", 5.0), cv.get("l2", 5.0), cv.get("l3", 5.0)),
             control_enabled=bool(cv.get("control_enabled", True)), stations=37, field_rows=5,
-            observer_nx=int(cv.get("observer_nx", OBS_NX)), kernel_dx=float(cv.get("kernel_dx", 0.01)))
+            observer_nx=int(cv.get("observer_nx", OBS_NX)), kernel_dx=float(cv.get("kernel_dx", 0.01)),
+            collocated=bool(cv.get("collocated", ControllerSettings.collocated)))
         core = PlateControllerCore(settings, dt=case.step)
         init_s = time.perf_counter() - t0
         h, n_steps, every = case.step, round(case.stop / case.step), case.record_every
@@ -596,12 +597,12 @@ def run_inprocess(case: Case, ic_modes: Sequence[int] | str) -> dict:
             rec_t.append(t)
             rec_v.append(np.concatenate([[model.energy(st)], loads.ravel(), edge[[0, 3, 6]].ravel()]))
 
-        edge = model.edge_output_array(state)
+        edge = np.vstack(model.edge_output_arrays(state))      # free edge, then actuated edge
         loads = core.start(edge)
         store(0.0, state, loads, edge)
         for k in range(n_steps):
             state = model.step(state, h, loads[0], loads[1], loads[2])
-            edge = model.edge_output_array(state)
+            edge = np.vstack(model.edge_output_arrays(state))
             loads = core.step(edge)
             if (k + 1) % every == 0 or k + 1 == n_steps:
                 store((k + 1) * h, state, loads, edge)

@@ -80,7 +80,7 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 import numpy as np
 
 from fmu_controller.decay import fit_decay_rate
-from fmu_plate.fmu_config import EDGE_MEASUREMENTS
+from fmu_plate.fmu_config import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS
 from .master import CosimError, CosimResult, CoSimulation, run_cosimulation
 
 __all__ = [
@@ -99,8 +99,8 @@ __all__ = [
 
 PLANT = "ElasticPlate"
 CONTROLLER = "PlateController"
-#: Free-edge measurement families, in the controller's order.
-MEASUREMENTS = EDGE_MEASUREMENTS
+#: Measurement families (free edge, then actuated edge), in the controller's order.
+MEASUREMENTS = EDGE_MEASUREMENTS + ACTUATED_EDGE_MEASUREMENTS
 LOADS = ("U1", "U2", "U3")
 
 
@@ -503,10 +503,11 @@ def run_perturbed(case: Case, plant_fmu: str | Path, controller_fmu: str | Path)
                 if sigma is None:  # per-family RMS at t = 0 (module docstring)
                     fam = np.array([MEASUREMENTS.index(n.split("[")[0]) for n in meas])
                     rms = np.array([math.sqrt(np.mean(m_np_p[fam == k] ** 2)) if np.any(fam == k) else 0.0
-                                    for k in range(9)])
-                    for k in range(9):
-                        if rms[k] == 0.0:
-                            rms[k] = rms[3 * (k // 3):3 * (k // 3) + 3].max()
+                                    for k in range(len(MEASUREMENTS))])
+                    # a family that is zero at t = 0 takes the largest RMS of its field (w, alpha or beta)
+                    field = [name.removeprefix("act_").split("_")[0] for name in MEASUREMENTS]
+                    for k in np.flatnonzero(rms == 0.0):
+                        rms[k] = max(r for r, f in zip(rms, field) if f == field[k])
                     sigma = o.noise * rms[fam]
                 m_np_c[:] = m_np_p + sigma * rng.standard_normal(nm)
             else:

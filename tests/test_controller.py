@@ -172,3 +172,22 @@ def test_bad_settings_are_refused(kwargs, match):
 def test_bad_design_model_is_refused():
     with pytest.raises(ParameterError, match="ordering"):
         ControllerSettings(params=PlateParameters(mu1=5.0))
+
+
+def test_paper_design_reproduces_the_pinned_outputs():
+    """collocated=False is the paper's design as it was before the collocated variant: bit for bit.
+
+    The reference was computed by ``tests/data/make_paper_design_reference.py`` on the tree
+    before the variant existed (docstring there).
+    """
+    from pathlib import Path
+
+    ref = np.load(Path(__file__).parent / "data" / "paper_design_reference.npz")
+    core = PlateControllerCore(ControllerSettings(N=3, observer_nx=25, kernel_dx=0.02, delta=(2.0, 2.0, 2.0),
+                                                  l=(20.0, 20.0, 20.0), collocated=False), dt=1e-3)
+    samples = ref["samples"]
+    loads = np.array([core.start(samples[0])] + [core.step(m) for m in samples[1:]])
+    np.testing.assert_array_equal(loads, ref["loads"])
+    np.testing.assert_array_equal(core.estimated_fields(), ref["fields"])
+    assert core.estimated_energy() == float(ref["energy_hat"])
+    assert np.abs(loads).max() > 1e-2          # not a comparison of zeros

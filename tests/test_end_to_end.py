@@ -1,4 +1,9 @@
-"""The closed loop through both FMUs with the fmpy master (issue 6)."""
+"""The closed loop through both FMUs with the fmpy master (issues 6 and 11).
+
+The main assertion is the collocated design (the default, ``docs/collocated.md``) on
+the paper's undamped plate; the paper's own design is kept beside it, on a damped
+plate where it converges and on the undamped one where it does not.
+"""
 from __future__ import annotations
 
 import math
@@ -11,13 +16,63 @@ from cosim.paper_scenario import run_loop, run_paper_scenario
 
 T_FIT = 3.5 * math.sqrt(3.0)
 GAINS = dict(delta=(2.0, 2.0, 2.0), l=(20.0, 20.0, 20.0))
+ROBUST = dict(delta=(1.0, 1.0, 1.0), l=(20.0, 20.0, 20.0))
+PAPER_DESIGN = {"collocated": False}
+
+
+@pytest.fixture(scope="module")
+def robust(project_fmus):
+    """The collocated design on the undamped plate from the smooth, compatible state."""
+    return run_loop(project_fmus, **ROBUST, stop=10.0, record_every=20, plant={"ic_smooth": True})
 
 
 @pytest.fixture(scope="module")
 def damped(project_fmus):
-    # A little Kelvin-Voigt damping (1e-3): without it the loop stalls (see README, "Where the
-    # results differ from the paper").
-    return run_loop(project_fmus, **GAINS, stop=10.0, record_every=20, plant={"damping": 1e-3})
+    # The paper's design needs a little Kelvin-Voigt damping (1e-3): without it the loop stalls
+    # (see README, "Where the results differ from the paper").
+    return run_loop(project_fmus, **GAINS, stop=10.0, record_every=20, plant={"damping": 1e-3},
+                    controller=PAPER_DESIGN)
+
+
+def test_collocated_loop_on_the_undamped_plate_falls_by_1e4(robust):
+    E = robust["energy"]
+    assert robust.time[-1] == pytest.approx(10.0, abs=1e-9)
+    assert np.all(np.isfinite(E))
+    assert E[-1] <= 1e-4 * E[0], f"E(10)/E(0) = {E[-1] / E[0]:.3g}"          # measured 3.9e-6
+
+
+def test_collocated_loop_decays_at_twice_delta(robust):
+    """The energy rate on [3.5 sqrt(eps), 8] is 2 delta within 15 % (measured 1.98)."""
+    fit = fit_decay_rate(robust.time, robust["energy"], t_start=T_FIT, t_end=8.0)
+    assert fit.efolds > 3.0
+    assert fit.rate == pytest.approx(2.0, rel=0.15), fit
+
+
+@pytest.mark.slow
+def test_collocated_loop_with_jacobi_ordering_converges(project_fmus):
+    """One step of delay: it still converges, at >= 60 % of the designed rate (measured 1.99)."""
+    res = run_loop(project_fmus, **ROBUST, stop=10.0, record_every=20, plant={"ic_smooth": True},
+                   ordering="jacobi", record=["energy"])
+    E = res["energy"]
+    assert E[-1] <= 1e-3 * E[0]
+    assert fit_decay_rate(res.time, E, t_start=T_FIT, t_end=8.0).rate >= 0.6 * 2.0
+
+
+@pytest.mark.slow
+def test_collocated_loop_from_the_papers_initial_state(project_fmus):
+    """The paper's incompatible initial state: E(10)/E(0) <= 1e-3 (a floor in grid-scale modes remains)."""
+    res = run_loop(project_fmus, **ROBUST, stop=10.0, record_every=50)
+    E = res["energy"]
+    assert E[-1] <= 1e-3 * E[0], f"E(10)/E(0) = {E[-1] / E[0]:.3g}"          # measured 3.5e-4
+
+
+@pytest.mark.slow
+def test_paper_design_stalls_on_the_undamped_plate(project_fmus):
+    """The paper's design on the same run as :func:`robust`: it does not reach 1e-3 (measured 3.6e-3)."""
+    res = run_loop(project_fmus, **ROBUST, stop=10.0, record_every=50, plant={"ic_smooth": True},
+                   controller=PAPER_DESIGN)
+    E = res["energy"]
+    assert E[-1] > 1e-3 * E[0], f"E(10)/E(0) = {E[-1] / E[0]:.3g}"
 
 
 @pytest.mark.slow
@@ -48,7 +103,8 @@ def test_closed_loop_rate_is_twice_delta(damped):
 
 @pytest.mark.slow
 def test_open_loop_with_estimation_grows(project_fmus):
-    res = run_loop(project_fmus, **GAINS, control_enabled=False, stop=10.0, record_every=100)
+    res = run_loop(project_fmus, **GAINS, control_enabled=False, stop=10.0, record_every=100,
+                   controller=PAPER_DESIGN)
     E = res["energy"]
     assert E[-1] > E[0]
     assert np.all(res.group("U1") == 0.0) and np.all(res.group("U3") == 0.0)
@@ -57,13 +113,17 @@ def test_open_loop_with_estimation_grows(project_fmus):
 
 def test_paper_scenario_writes_its_figures(project_fmus, tmp_path):
     fmu_dir = project_fmus["ElasticPlate"].parent
-    res = run_paper_scenario(out_dir=tmp_path, fmu_dir=fmu_dir, stop=0.5, show_plot=False)
-    assert set(res.runs) == {"open_loop", "closed_loop", "closed_loop_damped"}
+    res = run_paper_scenario(out_dir=tmp_path, fmu_dir=fmu_dir, stop=0.5, show_plot=False, damping=1e-3)
+    assert set(res.runs) == {"open_loop", "paper_design", "collocated", "collocated_delta1", "paper_design_damped"}
     for name in ("open_loop", "closed_w", "closed_alpha", "closed_beta", "observer_errors", "controls",
                  "energy"):
         p = res.figures[name]
         assert p.exists() and p.stat().st_size > 10_000, name
-    assert (tmp_path / "summary.json").exists() and (tmp_path / "closed_loop.npz").exists()
+    assert (tmp_path / "summary.json").exists() and (tmp_path / "collocated.npz").exists()
     assert res.designed_rate == pytest.approx(2 * 5 / math.sqrt(3.0), rel=1e-12)
+    assert res.designed_rates["collocated_delta1"] == pytest.approx(2.0, rel=1e-12)
     assert np.all(res.runs["open_loop"].group("U2") == 0.0)
-    assert np.max(np.abs(res.runs["closed_loop"].group("U2"))) > 0.0
+    for name in ("paper_design", "collocated", "collocated_delta1"):
+        assert np.max(np.abs(res.runs[name].group("U2"))) > 0.0, name
+    # the two designs differ (the collocated one reads the actuated edge)
+    assert not np.array_equal(res.runs["paper_design"].group("U1"), res.runs["collocated"].group("U1"))

@@ -67,19 +67,23 @@ class Instance:
 
 
 def _modal_measurements(steps: int, dt: float = 1e-3) -> list[np.ndarray]:
-    """Station values of the modal plant's free-edge data (open loop, paper's initial state)."""
+    """Station values (15, Ns) of the modal plant at both edges (open loop, paper's initial state)."""
     p = PlateParameters()
     tr = StationTransform(NS, p.L, 3)
     plants = [RiemannPlant(RiemannModel(p, n), nx=60, input="physical") for n in range(4)]
     states = [paper_initial_state(pl.model, 60) for pl in plants]
+    field = [m.removeprefix("act_") for m in MEASUREMENTS]
+    node = [-1 if m.startswith("act_") else 0 for m in MEASUREMENTS]     # x = 1 or x = 0
+    sine = np.array([not f.startswith("beta") for f in field])
     out = []
     for _ in range(steps + 1):
-        vals = np.zeros((9, 4))
+        vals = np.zeros((len(MEASUREMENTS), 4))
         for n, (pl, s) in enumerate(zip(plants, states)):
             f = pl.to_fields(s, np.zeros(3))
-            vals[:, n] = [getattr(f, m)[0] for m in MEASUREMENTS]
-        vals[:6, 0] = 0.0  # w, alpha have no n = 0 part in the plate
-        out.append(np.vstack([tr.synthesize_sine(vals[:6]), tr.synthesize_cosine(vals[6:])]))
+            vals[:, n] = [getattr(f, m)[i] for m, i in zip(field, node)]
+        vals[sine, 0] = 0.0  # w, alpha have no n = 0 part in the plate
+        rows = np.where(sine[:, None], tr.synthesize_sine(vals), tr.synthesize_cosine(vals))
+        out.append(rows)
         states = [pl.step(s, np.zeros(3), dt) for pl, s in zip(plants, states)]
     return out
 
@@ -100,21 +104,26 @@ def test_interface_matches_the_plant_by_name(ctrl, project_fmus):
     assert {f"U{c}[{j}]" for c in (1, 2, 3) for j in range(1, NS + 1)} == p_in
     params = {v.name: v for v in md.modelVariables if v.causality == "parameter"}
     for name in ("eps", "mu1", "mu2", "a", "theta", "xi", "L", "N", "delta1", "delta2", "delta3",
-                 "l1", "l2", "l3", "control_enabled"):
+                 "l1", "l2", "l3", "control_enabled", "collocated"):
         assert name in params and params[name].description
     assert int(params["N"].start) == 3 and float(params["delta1"].start) == 5.0 and float(params["l3"].start) == 5.0
-    assert params["control_enabled"].type == "Boolean"
+    assert params["control_enabled"].type == "Boolean" and params["collocated"].type == "Boolean"
+    assert params["collocated"].start in (True, "true")          # the robust design is the default
+    for m in MEASUREMENTS[9:]:
+        assert m.startswith("act_") and f"{m}[1]" in c_in
     for v in md.modelVariables:
         assert v.causality and v.variability and v.description, v.name
 
 
-def test_fmu_equals_the_in_process_controller(ctrl):
+@pytest.mark.parametrize("collocated", [True, False], ids=["collocated", "paper"])
+def test_fmu_equals_the_in_process_controller(ctrl, collocated):
     """Fed the modal plant's station values step by step, the FMU reproduces the core to 1e-9."""
     samples = _modal_measurements(150)
-    start = {**FAST, "delta1": 2.0, "delta2": 2.0, "delta3": 2.0, "l1": 20.0, "l2": 20.0, "l3": 20.0}
-    fmu = Instance(ctrl, "equiv", start)
+    start = {**FAST, "delta1": 2.0, "delta2": 2.0, "delta3": 2.0, "l1": 20.0, "l2": 20.0, "l3": 20.0,
+             "collocated": collocated}
+    fmu = Instance(ctrl, f"equiv-{collocated}", start)
     core = PlateControllerCore(ControllerSettings(N=2, observer_nx=20, kernel_dx=0.04, delta=(2, 2, 2),
-                                                  l=(20, 20, 20)), dt=1e-3)
+                                                  l=(20, 20, 20), collocated=collocated), dt=1e-3)
     try:
         fmu.set(samples[0])
         ref = core.start(samples[0])
@@ -134,7 +143,7 @@ def test_fmu_equals_the_in_process_controller(ctrl):
 def test_zero_measurements_give_zero_outputs(ctrl):
     fmu = Instance(ctrl, "zero", FAST)
     try:
-        fmu.set(np.zeros((9, NS)))
+        fmu.set(np.zeros((len(MEASUREMENTS), NS)))
         assert np.all(fmu.loads() == 0.0)
         for _ in range(10):
             fmu.step()
@@ -202,19 +211,27 @@ def test_two_instances_with_different_deltas(ctrl):
         b.free()
 
 
-def test_nan_measurement_fails_the_step_with_a_logged_message(ctrl):
-    messages = []
-    fmu = Instance(ctrl, "nan", FAST)
+@pytest.mark.parametrize("name", ["w_t", "act_alpha_t"])
+def test_nan_measurement_fails_the_step_with_a_logged_message(ctrl, name, capfd):
+    fmu = Instance(ctrl, f"nan-{name}", FAST)
     try:
-        fmu.set(np.zeros((9, NS)))
+        fmu.set(np.zeros((len(MEASUREMENTS), NS)))
         fmu.loads()
-        bad = np.zeros((9, NS))
-        bad[1, 4] = np.nan
+        before = fmu.slave.getFMUstate()
+        bad = np.zeros((len(MEASUREMENTS), NS))
+        bad[MEASUREMENTS.index(name), 4] = np.nan
         fmu.set(bad)
         with pytest.raises(Exception) as err:
             fmu.slave.doStep(0.0, 1e-3)
-        messages.append(str(err.value))
-        assert "fmi2Discard" in messages[0] or "fmi2Error" in messages[0] or "status" in messages[0].lower()
+        msg = str(err.value)
+        assert "fmi2Discard" in msg or "fmi2Error" in msg or "status" in msg.lower()
+        assert f"{name}[5] = nan is not finite" in capfd.readouterr().out      # fmpy prints the FMU's log
+        # the state did not change: after a rollback-free retry with good data it matches a fresh run
+        fmu.set(np.zeros((len(MEASUREMENTS), NS)))
+        fmu.slave.setFMUstate(before)
+        fmu.slave.doStep(0.0, 1e-3)
+        assert np.all(fmu.loads() == 0.0)
+        fmu.slave.freeFMUstate(before)
     finally:
         fmu.free()
 
