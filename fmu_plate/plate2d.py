@@ -906,12 +906,17 @@ class PlateModel:
         if not self._all_blocks:
             rest = np.setdiff1d(np.arange(ny + 1), kidx)
             self._T_rest = np.concatenate([T_sin[rest], T_cos[rest]])
-        # edge rows in the padded layout: q_w, v_w, q_a, v_a, q_b, v_b at x = 0 (free
-        # edge), and the same rows at x = 1 (actuated edge). One product per edge:
-        # the batched product costs in proportion to its rows (measured 54 us for 6,
-        # 104 us for 12 at the default grid), so a joint product would save nothing,
-        # and it would change the free-edge values by rounding depending on whether
-        # the actuated edge is read too.
+        self._build_edge_maps()
+
+    def _build_edge_maps(self) -> None:
+        """Reconstruction rows of the edge traces (part of the shared decomposition)."""
+        n1, N = self._n1, self._N
+        # q_w, v_w, q_a, v_a, q_b, v_b at x = 0 (free edge) in the padded layout, and
+        # the same rows at x = 1 (actuated edge). One product per edge: the batched
+        # product costs in proportion to its rows (measured 54 us for 6, 104 us for 12
+        # at the default grid), so a joint product would save nothing, and it would
+        # change the free-edge values by rounding depending on whether the actuated
+        # edge is read too.
         at_node = np.array([0, N, n1, N + n1, 2 * n1, N + 2 * n1])
         self._C_edge = np.ascontiguousarray(self._V_re[:, at_node, :])
         self._C_edge_act = np.ascontiguousarray(self._V_re[:, at_node + n1 - 1, :])
@@ -1053,7 +1058,7 @@ class PlateModel:
 
     def initial_state(
         self,
-        ic_scale: float = 1.0,
+        ic_scale: float = InitialStateSpec.scale,
         values: ModalInitialValues | None = None,
         t0: float = 0.0,
         *,
