@@ -24,19 +24,25 @@ Prints the measurements of ``docs/plate_initial_state.md``:
    difference per family over the family's largest amplitude), the grid
    convergence itself (default grid vs twice finer, both with the remedy), the
    growth rates of Omega_a and of the mechanical energy fitted on [10, 60] s, and
-   the unresolved share of Omega_a left at t = 10.
+   the unresolved share of Omega_a left at t = 10; then the same change and
+   growth rate for the resolved part of each run alone (the modes with
+   ``kx <= IC_FILTER_CUTOFF pi N``), which a sound remedy leaves unchanged;
+4. with ``--closed-loop``: the collocated controller (``fmu_controller``) in
+   process, from the paper's state, the filtered one and the smooth one, and on
+   the plant with candidate (b) from the paper's and the smooth state.
 
-The modes of each block are exactly decoupled and every candidate acts per mode,
-so each run is evaluated in closed form from the initial modal coordinates:
-``z(t) = R^n z(0)`` with the per-step factor R of the scheme.
+The modes of each block are exactly decoupled and every open-loop candidate acts
+per mode, so each open-loop run is evaluated in closed form from the initial modal
+coordinates: ``z(t) = R^n z(0)`` with the per-step factor R of the scheme.
 
 Usage::
 
-    python benchmarks/plant_initial_state.py [--json] [--x-refinement]
+    python benchmarks/plant_initial_state.py [--json] [--x-refinement] [--closed-loop]
 """
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import sys
 from pathlib import Path
@@ -291,11 +297,74 @@ def x_refinement(nx_ref: int = 64) -> dict:
     return out
 
 
+def damped_model(model: PlateModel, cutoff: float, sigma: float) -> PlateModel:
+    """Candidate (b): a copy of ``model`` whose modes above ``cutoff`` decay at ``sigma`` 1/s more.
+
+    Only the eigenvalues change (the step factors and input gains follow from them);
+    the benchmark uses it to measure the candidate, the plant does not offer it.
+    """
+    out = copy.copy(model)
+    out._lam = np.where(model.resolved_modes(cutoff), model._lam, model._lam - sigma)
+    out._step_cache = {}
+    return out
+
+
+def closed_loop(stop: float = 12.0) -> dict:
+    """The collocated controller (delta = 1, l = 20) on the undamped plate, in process, from three states.
+
+    The same numerics and exchange order as the two FMUs (``cosim.inprocess``):
+    plant step, both edges' measurements, controller step. Records E(t)/E(0) of
+    Omega_a every 2 s and, at ``stop``, the share of Omega_a on the modes above
+    the filter's cutoff, per block, and the largest single carriers among those
+    modes (the modes are not orthogonal in Omega_a, so single shares do not add up).
+    """
+    from fmu_controller.controller import ControllerSettings, PlateControllerCore
+
+    settings = ControllerSettings(delta=(1.0, 1.0, 1.0), l=(20.0, 20.0, 20.0))
+    plain = PlateModel(PAPER, PlateGrid(stations=settings.stations), dt_max=DT)
+    damped = damped_model(plain, IC_FILTER_CUTOFF, 10.0)
+    unresolved = ~plain.resolved_modes(IC_FILTER_CUTOFF)
+    out = {}
+    for label, plant, kw in (("paper", plain, {}), ("paper, ic_filter", plain, {"ic_filter": IC_FILTER_CUTOFF}),
+                             ("smooth", plain, {"smooth": True}),
+                             (f"paper, damp {IC_FILTER_CUTOFF} 10/s", damped, {}),
+                             (f"smooth, damp {IC_FILTER_CUTOFF} 10/s", damped, {"smooth": True})):
+        core = PlateControllerCore(settings, dt=DT)
+        state = plant.initial_state(**kw)
+        e0 = plant.energy(state)
+        u = core.start(np.vstack(plant.edge_output_arrays(state)))
+        ratios = {}
+        for k in range(1, int(round(stop / DT)) + 1):
+            state = plant.step(state, DT, u[0], u[1], u[2])
+            u = core.step(np.vstack(plant.edge_output_arrays(state)))
+            if k % 2000 == 0:
+                ratios[f"{k * DT:g}"] = plant.energy(state) / e0
+        e_end = plant.energy(state)
+        blocks = {int(k): plant.energy(PlateState(0.0, np.where(np.arange(len(plant.blocks))[:, None] == b,
+                                                                  state.z, 0.0))) / e_end
+                  for b, k in enumerate(plant.blocks)}
+        top_blocks = sorted(blocks, key=blocks.get, reverse=True)[:3]
+        single = sorted(((abs(state.z[b, m]) ** 2 * plant.energy(PlateState(0.0, np.where(
+            (np.arange(len(plant.blocks))[:, None] == b) & (np.arange(state.z.shape[1]) == m), 1.0 + 0j, 0.0))),
+            b, m) for b in top_blocks for m in np.flatnonzero(unresolved[b, : plant._n_modes[b]])), reverse=True)[:5]
+        out[label] = {
+            "E_over_E0": ratios,
+            "unresolved_share_at_stop": sub_energies(plant, state.z, unresolved)[0] / e_end,
+            "block_shares_at_stop": {k: blocks[k] for k in top_blocks},
+            "top_modes_at_stop": [{"block": int(plant.blocks[b]), "freq_rad_s": float(abs(plant._lam[b, m].imag)),
+                                   "kx_over_pi_N": float(plant._kx[b, m] / plant.x_resolution),
+                                   "share": float(e / e_end)} for e, b, m in single],
+        }
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--json", action="store_true", help="print JSON instead of tables")
     parser.add_argument("--x-refinement", action="store_true",
                         help="also refine x alone up to nx = 64 (about 30 s more)")
+    parser.add_argument("--closed-loop", action="store_true",
+                        help="also run the collocated controller in process (five runs, about 2 min more)")
     args = parser.parse_args(argv)
     result = {"unresolved": {}, "carriers": {}, "families": {}}
     for nx in (8, 16):
@@ -313,6 +382,8 @@ def main(argv: list[str] | None = None) -> int:
     result["smooth_grid_convergence_t10"] = smooth_convergence()
     if args.x_refinement:
         result["x_refinement"] = x_refinement()
+    if args.closed_loop:
+        result["closed_loop"] = closed_loop()
     if args.json:
         print(json.dumps(result, indent=1))
         return 0
@@ -350,6 +421,16 @@ def main(argv: list[str] | None = None) -> int:
         print("   x refinement alone, distance at t = 10 to nx = 64 unfiltered:")
         for grid, r in result["x_refinement"].items():
             print(f"   {grid:6s} unfiltered {r['unfiltered']:.2e}   filtered {r['filtered']:.2e}")
+    if "closed_loop" in result:
+        print("4. Closed loop in process: collocated controller, delta = 1, l = 20, undamped plate, default grid")
+        for label, r in result["closed_loop"].items():
+            ratios = "  ".join(f"E({t})/E0 {v:.2e}" for t, v in r["E_over_E0"].items())
+            print(f"   {label:26s} {ratios}")
+            blocks = ", ".join(f"k = {k}: {v:.2f}" for k, v in r["block_shares_at_stop"].items())
+            modes = ", ".join(f"{m['freq_rad_s']:.0f} rad/s (k = {m['block']}, kx/pi N {m['kx_over_pi_N']:.2f}, "
+                              f"{m['share']:.2f})" for m in r["top_modes_at_stop"][:4])
+            print(f"   {'':26s} at the end: outlier-branch share {r['unresolved_share_at_stop']:.2f}; "
+                  f"blocks {blocks}; outlier modes {modes}")
     print(f"   resolved part only (modes kx <= {IC_FILTER_CUTOFF} pi N of each run's state):")
     print(f"   {'remedy':22s} {'edge change t=10':>16s} {'growth mech':>12s} {'rel. change':>11s}")
     for name, r in result["remedies"].items():
