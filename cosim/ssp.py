@@ -12,7 +12,7 @@ writes ``OUT.ssp``, a zip with
   (``resources/PlateController.fmu``), in that order; a connector for every input,
   for every output that feeds an input and for the energies (``--all-outputs``:
   every output); one connection per input, from the output of the same name in the
-  other FMU (444 at Ns = 37); the paper's parameter set as an inline parameter set
+  other FMU (666 at Ns = 37: 3 load and 15 measurement families); the paper's parameter set as an inline parameter set
   bound to the system, with hierarchical names (``ElasticPlate.theta``); and a
   default experiment (0 to ``--stop``) whose annotation gives the fixed
   communication step and the ordering the project's master uses;

@@ -61,7 +61,7 @@ def open_ssp(project_fmus, tmp_path_factory):
 def test_command_writes_every_connection_and_the_paper_set(project_fmus, mds, tmp_path, capsys):
     out = tmp_path / "loop.ssp"
     assert main([str(out), "--fmu-dir", str(project_fmus["ElasticPlate"].parent)]) == 0
-    assert "444 connections" in capsys.readouterr().out
+    assert "666 connections" in capsys.readouterr().out      # 3 load + 9 free-edge + 6 actuated-edge families
     info = read_ssp_system(out)  # fmpy's reader, schema-validated
     assert info.components == [PLANT, CONTROLLER]
     assert (info.stop, info.step) == (10.0, 1e-3)
@@ -73,7 +73,7 @@ def test_command_writes_every_connection_and_the_paper_set(project_fmus, mds, tm
         fed = [(s, sc, dc) for s, sc, d, dc in info.connections if d == dst]
         assert sorted(dc for _, _, dc in fed) == sorted(inputs)
         assert all(s == src and sc == dc for s, sc, dc in fed)
-    assert len(info.connections) == 3 * 37 + 9 * 37
+    assert len(info.connections) == 3 * 37 + 15 * 37
 
     # the paper's set for both FMUs (identical design model), every parameter bound
     for name, value in PAPER_MODEL.items():

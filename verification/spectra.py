@@ -1,0 +1,82 @@
+"""Closed-loop spectra of one mode: the output feedback on a modal plant it does not model exactly.
+
+The plant is :class:`fmu_controller.modal_sim.RiemannPlant` with physical inputs on a
+grid of ``plant_nx`` cells, the controller an :class:`~fmu_controller.output_feedback.OutputFeedback`
+on an observer of ``observer_nx`` cells. With ``plant_nx > observer_nx`` the plant
+carries content the observer does not resolve: the robustness test of
+``docs/collocated.md`` (section 6). The loop is closed in continuous time
+(:meth:`OutputFeedback.closed_loop`); the spectral abscissa is the slowest decay rate.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fmu_controller.kernels import StateFeedbackDesign, feedback_gains
+from fmu_controller.modal_sim import RiemannPlant
+from fmu_controller.observer import ModalObserver
+from fmu_controller.observer_kernels import ObserverDesign
+from fmu_controller.output_feedback import OutputFeedback
+from fmu_controller.riemann import RiemannModel
+from fmu_controller.state_feedback import StateFeedbackLaw
+from fmu_plate.parameters import PlateParameters
+
+__all__ = ["SpectrumCase", "closed_loop_abscissa", "output_feedback"]
+
+#: The two designs: the paper's (free-edge measurements) and the collocated one.
+DESIGNS = {"paper": "corrected", "collocated": "collocated"}
+
+
+@dataclass(frozen=True)
+class SpectrumCase:
+    """One closed loop of the robustness sweep (``benchmarks/robustness.py``).
+
+    Parameters
+    ----------
+    mode : {"paper", "collocated"}
+        The design.
+    n : int
+        Fourier mode.
+    delta : float
+        Assigned decay rate (all three components).
+    observer_nx, plant_nx : int
+        Cells of the observer and of the plant grids.
+    l : float
+        Observer gain (all three components).
+    """
+
+    mode: str
+    n: int
+    delta: float
+    observer_nx: int
+    plant_nx: int
+    l: float = 20.0
+
+    def __post_init__(self) -> None:
+        if self.mode not in DESIGNS:
+            raise ValueError(f"mode = {self.mode!r} must be one of {tuple(DESIGNS)}")
+
+
+def output_feedback(params: PlateParameters, case: SpectrumCase, cache_dir=None) -> OutputFeedback:
+    """The output feedback of ``case`` (kernels from the disk cache, observer kernels on its grid).
+
+    The observer kernels use the controller's grid rule ``max(observer_nx, 50)``
+    (``fmu_controller.controller.PlateControllerCore``).
+    """
+    design = ObserverDesign((case.l,) * 3, x1_condition=DESIGNS[case.mode])
+    ob = ModalObserver(params, case.n, design, nx=case.observer_nx, kernel_nx=max(case.observer_nx, 50),
+                       cache_dir=cache_dir)
+    g = feedback_gains(params, case.n, StateFeedbackDesign((case.delta,) * 3), dx=0.01, cache_dir=cache_dir)
+    return OutputFeedback.from_law(ob, StateFeedbackLaw(g, ob.x))
+
+
+def closed_loop_abscissa(case: SpectrumCase, params: PlateParameters | None = None,
+                         cache_dir=None) -> tuple[float, float]:
+    """Spectral abscissa [1/s] of the closed loop and the frequency [rad/s] of that eigenvalue."""
+    params = PlateParameters() if params is None else params
+    of = output_feedback(params, case, cache_dir)
+    plant = RiemannPlant(RiemannModel(params, case.n), nx=case.plant_nx, input="physical")
+    ev = np.linalg.eigvals(of.closed_loop(plant))
+    k = int(np.argmax(ev.real))
+    return float(ev[k].real), float(abs(ev[k].imag))
