@@ -252,15 +252,15 @@ class ModalObserver:
         RU, RY, Ra = self._x1_map()
         z1 = [c * N + nx for c in range(3)]
         y1 = [3 * N + c * N + nx for c in range(3)]
-        a_v = np.zeros(self.n_full)          # alpha_h(1) - x2 on v
-        a_v[N:2 * N] += 0.5 * self.weights
-        a_v[4 * N:5 * N] += 0.5 * self.weights
         if self.collocated:
             self.Y1_s, self.Y1_u = np.zeros((3, self.n_state)), eye[6:9].copy()
             self.a1_s, self.a1_u = np.zeros(self.n_state), eye[9].copy()
             Ps[z1] = 0.0
             Pu[z1] = RU @ eye[iU] + RY @ self.Y1_u + np.outer(Ra, self.a1_u)
             return
+        a_v = np.zeros(self.n_full)          # alpha_h(1) - x2 on v
+        a_v[N:2 * N] += 0.5 * self.weights
+        a_v[4 * N:5 * N] += 0.5 * self.weights
         a_s, a_u = a_v @ Ps, a_v @ Pu + eye[4]     # + x2 (measured)
         a_z1 = a_v[z1]
         Mloop = np.eye(3) - np.outer(Ra, a_z1)

@@ -75,7 +75,8 @@ class PlateController(Fmi2Slave):
 
     author = "plate-flutter-fmu"
     description = ("Observer-based boundary flutter suppression of a 2-D elastic plate: free-edge "
-                   "measurements at x = 0 in, boundary loads U1, U2, U3 at x = 1 out (modes 0..N).")
+                   "measurements at x = 0 and (collocated design, the default) actuated-edge measurements "
+                   "act_* at x = 1 in, boundary loads U1, U2, U3 at x = 1 out (modes 0..N).")
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
