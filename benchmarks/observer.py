@@ -2,7 +2,7 @@
 
 Plant: the modal Riemann simulator (``fmu_controller.modal_sim.RiemannPlant``,
 physical inputs, exact zero-order-hold stepping), from the paper's initial
-values (NOTES section 2). Unless ``plant_nx`` says otherwise it uses the
+values (docs/model.md, section 2.1). Unless ``plant_nx`` says otherwise it uses the
 observer's grid and differences, so the observer error obeys the discretized
 error system; the ``plant_nx = 200`` cases show what a finer plant does.
 

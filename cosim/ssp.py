@@ -22,7 +22,7 @@ The FMUs are taken from ``--fmu-dir`` when both are there, else built into it wi
 :func:`build_fmus.build` (default folder: ``dist/``, built or brought up to date).
 
 The parameter set (:func:`paper_parameter_set`) holds every parameter of both
-FMUs: the paper's simulation set (NOTES section 2: eps = 3, mu1 = 1.8, mu2 = 0.2,
+FMUs: the paper's simulation set (docs/model.md, section 2.1: eps = 3, mu1 = 1.8, mu2 = 0.2,
 a = 0.2, theta = 0.057, xi = 0.2, L = 9, N = 3, delta_i = 5, L_i = 5, the paper's
 initial state, time step 0.001) and, for the numerical resolution the paper does
 not fix, the FMU's own start value, so that the file alone defines the run.
@@ -99,7 +99,7 @@ _NS = {
 for _prefix, _uri in _NS.items():
     ET.register_namespace(_prefix, _uri)
 
-#: The paper's simulation set (NOTES section 2), per FMU. The model parameters are
+#: The paper's simulation set (docs/model.md, section 2.1), per FMU. The model parameters are
 #: the defaults of :class:`fmu_plate.parameters.PlateParameters`, which are the paper's.
 _PAPER_DESIGN: dict[str, Any] = {"N": 3, "delta1": 5.0, "delta2": 5.0, "delta3": 5.0,
                                  "l1": 5.0, "l2": 5.0, "l3": 5.0, "control_enabled": True}

@@ -99,7 +99,7 @@ def observer_rate(params: PlateParameters, l: float, nx: int, modes: Sequence[in
     """Slowest decay rate of the discretized observers' error dynamics over ``modes`` [1/s].
 
     ``-max Re`` of :meth:`ModalObserver.spectrum`: the continuous observer converges in
-    finite time, its discretization on ``nx`` cells only exponentially (NOTES section 5),
+    finite time, its discretization on ``nx`` cells only exponentially (docs/oracles.md, section 6),
     so ``2 observer_rate`` bounds the energy decay rate of the output-feedback loop.
     """
     from fmu_controller.observer import ModalObserver

@@ -136,7 +136,7 @@ class CaseOptions:
     ----------
     fit_start : float, optional
         Start of the energy-decay fit window [s]. Default ``3.5 sqrt(eps)`` of the
-        plant (NOTES section 5: the output-feedback rate shows after about
+        plant (docs/oracles.md, section 3: the output-feedback rate shows after about
         ``3/lambda1``), capped at 60 % of the stop time.
     fit_end : float, optional
         End of the window [s]; default the stop time (or where the energy first

@@ -297,7 +297,7 @@ def _validate(params: PlateParameters, n: object, design: StateFeedbackDesign, d
         warnings.warn(
             f"Riemann weight exp(sqrt(eps) c1bar) = {params.riemann_weight_max:.3g} at x = 1: the "
             "kernels (and the gains) span that many orders of magnitude and lose accuracy "
-            "(NOTES section 2)", RuntimeWarning, stacklevel=3)
+            "(docs/model.md, section 2.3)", RuntimeWarning, stacklevel=3)
     return n, N
 
 

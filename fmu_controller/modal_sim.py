@@ -61,7 +61,7 @@ API summary (for the kernel and observer engineers)
   feedback part); a given ``u`` is then an exogenous input added to the feedback.
 * ``plant.spectrum(feedback=None)``: eigenvalues of ``A`` (or of ``A + B G``), largest real
   part first.
-* ``paper_initial_state(model, nx) -> s``: NOTES section 2 (X = (0.01, 0.02, 0.01), all six
+* ``paper_initial_state(model, nx) -> s``: docs/model.md, section 2.1 (X = (0.01, 0.02, 0.01), all six
   Riemann variables ``0.01 sin(pi x)``). It violates ``Y(0) = C Z(0) + D X`` (and the
   closed-loop ``Z(1)``), so fronts leave the boundaries; the state stores the interior
   values only.
@@ -74,7 +74,7 @@ next to each end (see :func:`upwind_derivative` for why these); global order 5 f
 smooth solutions (measured, see tests). Volterra terms, ``alpha(1)``, the primitive of
 ``to_fields`` and ``weights`` use a 6-point (order 6) cell rule. ``order=3``: third-order
 upwind-biased stencils everywhere and a 4-point cell rule; ``order=1``: first-order
-upwind (for comparison with NOTES section 5 only). Time integration is exact
+upwind (for comparison only, docs/oracles.md, section 6). Time integration is exact
 (``scipy.linalg.expm`` of the augmented matrix, cached per ``dt``). Jumps (the paper's
 initial state) are carried without instability but, the scheme being linear, with a
 Gibbs-like over/undershoot of about 10 % of the jump next to the front.
@@ -92,10 +92,10 @@ Measured (paper parameters, tests/test_modal_sim.py and tests/test_timoshenko.py
   of the FEM at nx = 160 (order ~4.5). From the paper's state (fronts): first order,
   2.6e-3 at nx = 200.
 * Finite time: pure transport with Z(1) = 0 from the paper's state leaves 1.3e-7 of Z
-  after 1.2/lambda1 at nx = 200. Closed loop with helper-4's kernels (dx = 0.01, n = 1,
+  after 1.2/lambda1 at nx = 200. Closed loop with the kernels of docs/kernels.md (dx = 0.01, n = 1,
   delta = (5, 5, 5)): sigma falls to 7e-5 of its initial size after 1.2 sqrt(eps) at
   nx = 100 and 8e-6 at nx = 200, fitted X rates within 0.3 %; first-order upwind at 400
-  cells leaves 2.5e-3 and fits 1.4 instead of 5 for x3 (NOTES section 5).
+  cells leaves 2.5e-3 and fits 1.4 instead of 5 for x3 (docs/oracles.md, section 6).
 * Cost (2 cores, shared): build 0.03 / 0.1 / 0.6 s at nx = 100 / 200 / 400; the expm of a
   step 0.1 / 0.6 / 12 s; one step 0.15 / 0.5 / 2-18 ms. Prefer nx <= 200 for simulation.
 """
@@ -205,7 +205,7 @@ def cumulative_weights(nx: int, npts: int = 6) -> np.ndarray:
 # initial state of the paper
 # --------------------------------------------------------------------------------------
 def paper_initial_riemann(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The paper's initial values (NOTES section 2) on ``x``: ``Z, Y = 0.01 sin(pi x)``, X."""
+    """The paper's initial values (docs/model.md, section 2.1) on ``x``: ``Z, Y = 0.01 sin(pi x)``, X."""
     x = np.asarray(x, dtype=float)
     prof = 0.01 * np.sin(np.pi * x)
     Z = np.tile(prof, (3, 1))

@@ -4,8 +4,8 @@ The stations are ``y_j = j L / M``, ``j = 0..M`` (``M = Ns - 1``). On this grid
 the sine modes ``sin(n pi y / L)`` (w, alpha, U1, U2) and the cosine modes
 ``cos(n pi y / L)`` (beta, U3) are discretely orthogonal: DST-I and DCT-I.
 The projection is the trapezoidal rule for the continuous coefficients
-(``2/L int_0^L f sin`` and ``2/L`` or, for n = 0, ``1/L int_0^L g cos``; NOTES
-item 2), and it is exact for every sampled sum of modes ``n <= M - 1``.
+(``2/L int_0^L f sin`` and ``2/L`` or, for n = 0, ``1/L int_0^L g cos``;
+docs/model.md, section 5), and it is exact for every sampled sum of modes ``n <= M - 1``.
 """
 from __future__ import annotations
 

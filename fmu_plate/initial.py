@@ -17,7 +17,7 @@ with ``k1(x) = exp(sqrt(eps) c1bar x)``, ``k2(x) = exp(sqrt(eps) c2bar x)``, so:
     w = x1 + int_0^x w_x,  alpha = x2 + int_0^x alpha_x,  beta = x3 + int_0^x beta_x.
 
 The paper's Appendix E (``convert``) lacks the 1/2 in the w line; ``eq:w1`` and
-the above have it (NOTES section 3, item 5). The integrals are evaluated in
+the above have it (docs/model.md, section 3, item 9). The integrals are evaluated in
 closed form, so the profiles are exact at any x.
 
 The module also defines the smooth, compatible initial state

@@ -134,8 +134,8 @@ class PlateParameters:
     def riemann_weight_max(self) -> float:
         """Largest Riemann weight ``exp(sqrt(eps) c1bar)`` at x = 1.
 
-        Above about 1e8 the weighted variables lose every significant digit
-        of the unweighted ones (NOTES section 2).
+        Large weights make the kernels inaccurate; docs/model.md, section 2.3,
+        gives the measured limit (a weight of about 30).
         """
         return math.exp(math.sqrt(self.eps) * self.c1bar)
 

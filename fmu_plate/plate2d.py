@@ -1,4 +1,4 @@
-"""Galerkin finite elements for the 2-D plate of NOTES section 1, with a fast modal trapezoidal stepper.
+"""Galerkin FEM for the 2-D plate of docs/model.md, section 1, with a fast modal trapezoidal stepper.
 
 The model (paper ``eq_2dwave``) on (x, y) in (0, 1) x (0, L)::
 
@@ -29,8 +29,8 @@ nodes in x (``nx`` elements), linear (Q1) elements in y on a uniform grid of
 ``y_j = (j-1) L/(Ns-1)`` are nodes. :func:`assemble_reference` builds the 2-D
 matrices with ``scipy.sparse.kron`` from the 1-D ones.
 
-Exact decoupling in y (NOTES section 7)
----------------------------------------
+Exact decoupling in y (docs/model.md, section 6)
+------------------------------------------------
 On a uniform grid the 1-D Q1 matrices in y are diagonalised *exactly* by the
 discrete sine transform (interior nodes: w and alpha, Dirichlet) and the discrete
 cosine transform of type I (all nodes: beta, natural); the mixed derivative
@@ -469,7 +469,7 @@ def assemble_reference(params: PlateParameters, grid: PlateGrid, damping: float 
     """Assemble the 2-D Galerkin matrices with ``scipy.sparse.kron`` (reference path).
 
     Used by the tests to check the fast block stepper; its cost is that of a
-    general sparse solver (NOTES section 7).
+    general sparse solver (docs/model.md, section 6).
     """
     damping = _check_nonneg("damping", damping)
     xe = x_element_matrices(grid.nx, grid.x_order)

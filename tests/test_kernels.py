@@ -58,7 +58,7 @@ def test_jumps_match_the_origin_data():
     assert set(got) == {(1, 0), (2, 1)}
     assert got[(1, 0)].slope == pytest.approx(lam[0] / lam[1])
     assert got[(2, 1)].slope == pytest.approx(lam[1] / lam[2])
-    # NOTES section 4 quotes about -0.17 and -0.04 for n = 1
+    # docs/kernels.md, section 1, item 3: -1/6 and -0.0436 for n = 1
     assert got[(1, 0)].value == pytest.approx(-1.0 / 6.0, rel=1e-12)
     assert got[(2, 1)].value == pytest.approx(-0.0436, abs=1e-4)
     # measured on the solution at x = 1, from both sides of the line
@@ -207,7 +207,7 @@ def test_bad_parameters_are_refused():
 
 
 def test_large_riemann_weight_warns():
-    p = PAPER.replace(xi=58.2)      # Table 2's xi: exp(sqrt(eps) c1bar) ~ e^29 (NOTES section 2)
+    p = PAPER.replace(xi=58.2)      # Table 2's xi: exp(sqrt(eps) c1bar) ~ e^29 (docs/model.md, section 2.3)
     assert p.riemann_weight_max > 1e6
     with pytest.warns(RuntimeWarning, match="Riemann weight"):
         solve_kernels(p, 1, StateFeedbackDesign(), dx=0.25, residuals=False)

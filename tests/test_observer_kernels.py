@@ -80,7 +80,7 @@ def test_boundary_conditions_hold(n, condition):
     assert res["omega_definition"] <= 1e-13 * scale
     assert res["bc_x1"] <= 2e-4 * scale            # Simpson against the solver's trapezoid
     assert res["pde_max"] <= 5e-3 * scale
-    # Omega is lower triangular (item 8 of NOTES section 3)
+    # Omega is lower triangular (docs/model.md, section 3, item 8)
     assert np.all(sol.Omega[:, np.triu_indices(3)[0], np.triu_indices(3)[1]] == 0.0)
 
 

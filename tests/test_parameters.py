@@ -21,7 +21,7 @@ def test_table2_maps_to_the_dimensionless_set_but_xi_is_58():
     assert p.mu2 == pytest.approx(0.2, rel=1e-12)
     assert p.a == pytest.approx(0.2, rel=1e-12)
     assert p.theta == pytest.approx(0.0571, rel=2e-3)
-    assert p.xi == pytest.approx(58.2, rel=2e-3)  # not the 0.2 the paper simulates (NOTES 2)
+    assert p.xi == pytest.approx(58.2, rel=2e-3)  # not the 0.2 the paper simulates (docs/model.md, section 2.2)
     assert p.L == 9.0
     assert len(messages) == 1 and "xi=58.2" in messages[0]
     assert "too large" in messages[0]  # exp(sqrt(eps) c1bar) ~ 4e12 at x = 1

@@ -92,7 +92,7 @@ def test_energy_over_60_s_matches_the_modal_energy():
     Ep = np.array(Ep)
     assert Ep[0] == pytest.approx(Em[0], rel=5e-2)
     np.testing.assert_allclose(Ep, Em, rtol=5e-2)
-    # it grows, but no faster than twice the largest modal growth rate (0.0095 /s, NOTES 2)
+    # it grows, but no faster than twice the largest modal growth rate (0.0095 /s, docs/model.md, section 2.4)
     rate = np.polyfit(t, np.log(Ep), 1)[0]
     top = max(RiemannPlant(RiemannModel(P, n), nx=100, input="physical").spectrum()[0].real for n in (1, 2, 3))
     assert Ep[-1] > Ep[0]

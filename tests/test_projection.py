@@ -22,7 +22,7 @@ def test_projection_is_exact_for_sampled_modal_sums(stations, N):
 
 
 def test_projection_matches_continuous_coefficients():
-    """The factors are the continuous ones: 2/L, and 1/L for the mean (NOTES item 2)."""
+    """The factors are the continuous ones: 2/L, and 1/L for the mean (docs/model.md, section 5)."""
     L = 9.0
     tr = StationTransform(721, L, 3)
     y = tr.y

@@ -28,7 +28,7 @@ from cosim.master import run_cosimulation
 from cosim.ssp import (CONTROLLER, PLANT, SspError, connections, main, paper_parameter_set, read_ssp_system,
                        simulate_with_fmpy, write_ssp)
 
-#: The paper's simulation set (design NOTES section 2).
+#: The paper's simulation set (docs/model.md, section 2.1).
 PAPER_MODEL = {"eps": 3.0, "mu1": 1.8, "mu2": 0.2, "a": 0.2, "theta": 0.057, "xi": 0.2, "L": 9.0}
 PAPER_DESIGN = {"N": 3, "delta1": 5.0, "delta2": 5.0, "delta3": 5.0, "l1": 5.0, "l2": 5.0, "l3": 5.0,
                 "control_enabled": True}

@@ -1,7 +1,7 @@
 """The state-feedback law eq_Uin, verified by the decay rate it assigns (fast case; the full table
 is ``benchmarks/state_feedback.py``).
 
-Oracle (NOTES section 5): once the target state sigma has vanished
+Oracle (docs/oracles.md, section 1): once the target state sigma has vanished
 (t >= sqrt(eps)), ``X' = -diag(delta) X``, so each ``x_i`` decays exactly like
 ``exp(-delta_i t)``; unequal deltas catch coupling errors.
 """
