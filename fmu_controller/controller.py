@@ -94,6 +94,11 @@ class ControllerSettings:
     collocated : bool
         True (default): the robust design of ``docs/collocated.md``, which also
         measures the actuated edge; False: the paper's design (free edge only).
+    x1_extrapolation : float
+        Collocated design: the law's measured ``Y(1)``, ``alpha(1)`` are extrapolated
+        by this fraction of a sample from the last two samples (0.5: to the middle
+        of the hold interval, ``docs/collocated.md`` section 5; 0: held). In [0, 1];
+        the paper's design ignores it.
     """
 
     params: PlateParameters = field(default_factory=PlateParameters)
@@ -106,6 +111,7 @@ class ControllerSettings:
     observer_nx: int = 50
     kernel_dx: float = 0.01
     collocated: bool = True
+    x1_extrapolation: float = 0.5
 
     def __post_init__(self) -> None:
         if not isinstance(self.params, PlateParameters):
@@ -127,6 +133,10 @@ class ControllerSettings:
             object.__setattr__(self, name, bool(v))
         if not (isinstance(self.kernel_dx, numbers.Real) and 0 < self.kernel_dx <= 0.1):
             raise ParameterError(f"kernel_dx = {self.kernel_dx!r} must be in (0, 0.1]")
+        c = self.x1_extrapolation
+        if isinstance(c, bool) or not (isinstance(c, numbers.Real) and 0.0 <= c <= 1.0):
+            raise ParameterError(f"x1_extrapolation = {c!r} must be a number in [0, 1] (a fraction of a sample)")
+        object.__setattr__(self, "x1_extrapolation", float(c))
 
 
 class PlateControllerCore:
@@ -162,7 +172,7 @@ class PlateControllerCore:
             ob = ModalObserver(p, n, od, nx=s.observer_nx, dt=self.dt, kernel_nx=max(s.observer_nx, 50),
                                cache_dir=cache_dir)
             law = StateFeedbackLaw(feedback_gains(p, n, sf, dx=s.kernel_dx, cache_dir=cache_dir), ob.x)
-            self.modes.append(OutputFeedback.from_law(ob, law))
+            self.modes.append(OutputFeedback.from_law(ob, law, s.x1_extrapolation if s.collocated else 0.0))
         self.x_field = np.linspace(0.0, 1.0, s.field_rows)
         self._build_maps()
         self.reset()

@@ -21,6 +21,8 @@ The quadrature weights ``Kz, Ky (3, 3, nx+1)`` and ``Kx = Phi(1)`` come from
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy.linalg as sla
 
@@ -43,6 +45,13 @@ class OutputFeedback:
         on the full observer grid.
     Kx : ndarray (3, 3)
         ``Phi(1)``.
+    x1_extrapolation : float
+        Collocated design, sampled law only: the measured ``Y(1)``, ``alpha(1)`` that
+        enter the pointwise terms are extrapolated by this fraction of a sample time
+        from the last two samples, ``y + c (y - y_prev)``. ``0.5`` (the default of
+        :class:`fmu_controller.controller.ControllerSettings`) centres them on the hold
+        interval, so that the held load cancels the reflection at x = 1 on average over
+        the step (``docs/collocated.md``, section 5); 0 holds the sample.
 
     Notes
     -----
@@ -51,9 +60,16 @@ class OutputFeedback:
     ``StateFeedbackLaw(feedback_gains(params, n, design), observer.x)``.
     """
 
-    def __init__(self, observer: ModalObserver, Kz: np.ndarray, Ky: np.ndarray, Kx: np.ndarray) -> None:
+    def __init__(self, observer: ModalObserver, Kz: np.ndarray, Ky: np.ndarray, Kx: np.ndarray,
+                 x1_extrapolation: float = 0.0) -> None:
         if not isinstance(observer, ModalObserver):
             raise ParameterError(f"observer = {observer!r} must be a ModalObserver")
+        c = float(x1_extrapolation)
+        if not (math.isfinite(c) and 0.0 <= c <= 1.0):
+            raise ParameterError(f"x1_extrapolation = {x1_extrapolation!r} must be in [0, 1]")
+        if c and not observer.collocated:
+            raise ParameterError("x1_extrapolation applies to the collocated design only (measured Y(1), alpha(1))")
+        self.x1_extrapolation = c
         N = observer.N
         Kz, Ky, Kx = (np.asarray(a, dtype=float) for a in (Kz, Ky, Kx))
         for name, K, shape in (("Kz", Kz, (3, 3, N)), ("Ky", Ky, (3, 3, N)), ("Kx", Kx, (3, 3))):
@@ -84,9 +100,9 @@ class OutputFeedback:
         self._build_step()
 
     @classmethod
-    def from_law(cls, observer: ModalObserver, law) -> "OutputFeedback":
+    def from_law(cls, observer: ModalObserver, law, x1_extrapolation: float = 0.0) -> "OutputFeedback":
         """From an object with ``Kz``, ``Ky``, ``Kx`` (e.g. a ``StateFeedbackLaw`` on ``observer.x``)."""
-        return cls(observer, law.Kz, law.Ky, law.Kx)
+        return cls(observer, law.Kz, law.Ky, law.Kx, x1_extrapolation)
 
     def _build_step(self) -> None:
         ob = self.observer
@@ -99,6 +115,10 @@ class OutputFeedback:
         S[:n] = ob.step_matrix
         S[n:] = self.Gs @ ob.step_matrix
         S[n:, n + nm:n + 2 * nm] += self.Gy
+        if self.x1_extrapolation:     # the law's Y(1), alpha(1): y + c (y - y_prev)
+            G1 = self.x1_extrapolation * self.Gy[:, 6:10]
+            S[n:, n + 6:n + 10] -= G1
+            S[n:, n + nm + 6:n + nm + 10] += G1
         self.step_matrix = np.ascontiguousarray(S)
         self._dt_built = ob.dt
 

@@ -88,6 +88,7 @@ class PlateController(Fmi2Slave):
         self.l1, self.l2, self.l3 = defaults.l
         self.control_enabled = defaults.control_enabled
         self.collocated = defaults.collocated
+        self.x1_extrapolation = defaults.x1_extrapolation
         self.observer_nx = defaults.observer_nx
         self.kernel_dx = defaults.kernel_dx
         self.core: PlateControllerCore | None = None
@@ -118,6 +119,11 @@ class PlateController(Fmi2Slave):
         self.register_variable(Boolean("collocated", description="true: robust design that also reads the "
                                        "actuated-edge inputs act_* (outgoing wave and alpha at x = 1 measured); "
                                        "false: the paper's design, free-edge measurements only [-]", **par))
+        self.register_variable(Real("x1_extrapolation", description="collocated design: the law's measured "
+                                    "outgoing wave Y(1) and alpha(1) at x = 1 are extrapolated by this fraction of "
+                                    "a communication step from the last two samples, in [0, 1]; 0.5 centres them on "
+                                    "the hold interval (the held load then cancels the reflection on average over "
+                                    "the step), 0 holds the sample; ignored when collocated = false [-]", **par))
         self.register_variable(Integer("observer_nx", description="cells of each mode's observer grid on "
                                        "(0,1); finer is more accurate and slower [-]", **par))
         self.register_variable(Real("kernel_dx", description="grid step of the backstepping kernels "
@@ -211,7 +217,7 @@ class PlateController(Fmi2Slave):
             params=params, N=self.N, delta=(self.delta1, self.delta2, self.delta3),
             l=(self.l1, self.l2, self.l3), control_enabled=bool(self.control_enabled), stations=NS,
             field_rows=NXF, observer_nx=self.observer_nx, kernel_dx=self.kernel_dx,
-            collocated=bool(self.collocated))
+            collocated=bool(self.collocated), x1_extrapolation=self.x1_extrapolation)
 
     def exit_initialization_mode(self) -> None:
         # Invalid parameters raise here with a message that names them (fmi2Error to the host).

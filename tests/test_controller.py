@@ -95,7 +95,7 @@ def test_fast_step_equals_the_per_mode_output_feedback(core):
         ob = ModalObserver(s.params, n, ObserverDesign(s.l, x1_condition=cond), nx=s.observer_nx, dt=1e-3,
                            kernel_nx=max(s.observer_nx, 50))
         law = StateFeedbackLaw(feedback_gains(s.params, n, StateFeedbackDesign(s.delta), dx=s.kernel_dx), ob.x)
-        refs.append(OutputFeedback.from_law(ob, law))
+        refs.append(OutputFeedback.from_law(ob, law, s.x1_extrapolation if s.collocated else 0.0))
     held = np.zeros((s.N + 1, 3))     # the modal loads the plant held while each sample was taken
     for k, m in enumerate(samples):
         y = core.modal_measurements(m, held)
@@ -162,6 +162,8 @@ def test_disabled_control_estimates_but_outputs_zero():
     (dict(l=(1.0, 1.0, -2.0)), "L3"),
     (dict(control_enabled="yes"), "control_enabled"),
     (dict(collocated=1), "collocated = 1 must be a bool"),
+    (dict(x1_extrapolation=1.5), "x1_extrapolation = 1.5 must be a number in"),
+    (dict(x1_extrapolation=float("nan")), "x1_extrapolation"),
     (dict(kernel_dx=0.5), "kernel_dx"),
 ])
 def test_bad_settings_are_refused(kwargs, match):

@@ -297,3 +297,31 @@ def test_collocated_control_uses_measured_pointwise_terms(cache, gains_cache):
     law_in = np.einsum("icj,cj->i", of.Kz, Zh) + np.einsum("icj,cj->i", of.Ky, Yh) + of.Kx @ X
     np.testing.assert_allclose(Zh[:, -1], law_in, rtol=1e-11, atol=1e-12)
     np.testing.assert_allclose(obs.model.physical_input(law_in, Y1, a1), U, rtol=1e-11, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_sampled_loop_needs_the_midpoint_of_the_hold(cache, gains_cache):
+    """At 1 ms the held load leaves a reflection ~ |R1| omega dt/2 at x = 1 (docs/collocated.md, section 5).
+
+    Matched grids, delta = 2: holding the sampled Y(1), alpha(1) caps the sampled loop at
+    -1.305 /s (a 24 rad/s wave); extrapolating them to the middle of the hold restores -2.
+    """
+    from verification.spectra import SpectrumCase, output_feedback, sampled_closed_loop
+
+    case = SpectrumCase("collocated", 1, 2.0, NX, NX)
+    rates = {}
+    for c in (0.0, 0.5):
+        of = output_feedback(P, case, cache)
+        of = OutputFeedback.from_law(of.observer, of, x1_extrapolation=c)
+        mu = np.linalg.eigvals(sampled_closed_loop(of, _plant(1), 1e-3))
+        rates[c] = float(np.log(np.abs(mu).max()) / 1e-3)
+    assert rates[0.0] > -1.4                  # measured -1.305
+    assert rates[0.5] < -1.9                  # measured -1.978
+
+
+def test_extrapolation_is_for_the_collocated_design_only(cache, gains_cache):
+    of = _output_feedback(1, (1.0, 1.0, 1.0), 20.0, cache, gains_cache)
+    with pytest.raises(ParameterError, match="collocated design only"):
+        OutputFeedback.from_law(of.observer, of, x1_extrapolation=0.5)
+    with pytest.raises(ParameterError, match=r"in \[0, 1\]"):
+        OutputFeedback.from_law(of.observer, of, x1_extrapolation=-0.1)

@@ -80,3 +80,47 @@ def closed_loop_abscissa(case: SpectrumCase, params: PlateParameters | None = No
     ev = np.linalg.eigvals(of.closed_loop(plant))
     k = int(np.argmax(ev.real))
     return float(ev[k].real), float(abs(ev[k].imag))
+
+
+def sampled_closed_loop(of: OutputFeedback, plant: RiemannPlant, dt: float) -> np.ndarray:
+    """One-step map of the sampled loop, Gauss-Seidel ordering (the master's default).
+
+    State ``[s_plant; s_observer; y_prev; U_held]`` at a sample: the plant steps exactly
+    with ``U`` held (zero-order hold), the controller then reads the new measurement
+    ``y`` and takes its own exact step (:attr:`OutputFeedback.step_matrix`, measurements
+    interpolated linearly between samples), which gives the next held ``U``.
+    """
+    ob = of.observer
+    if ob.dt is None or abs(ob.dt - dt) > 1e-15:
+        ob.discretize(dt, ob.hold)
+        of._build_step()
+    Cy, Dy = of._plant_measurement(plant)
+    Phi, Gam = plant._propagator(dt)
+    npl, no, nm = plant.n_state, ob.n_state, ob.n_meas
+    ip, io, iy, iu = (slice(0, npl), slice(npl, npl + no), slice(npl + no, npl + no + nm),
+                      slice(npl + no + nm, npl + no + nm + 3))
+    size = npl + no + nm + 3
+    # the new measurement on the old state: y+ = Cy (Phi s + Gam U) + Dy U
+    Yp = np.zeros((nm, size))
+    Yp[:, ip] = Cy @ Phi
+    Yp[:, iu] = Cy @ Gam + Dy
+    S = of.step_matrix                          # [s_o+; U+] = S [s_o; y_prev; y+; U]
+    T = np.zeros((size, size))
+    T[ip, ip], T[ip, iu] = Phi, Gam
+    for rows, part in ((io, S[:no]), (iu, S[no:])):
+        T[rows, io] = part[:, :no]
+        T[rows, iy] = part[:, no:no + nm]
+        T[rows] += part[:, no + nm:no + 2 * nm] @ Yp
+        T[rows, iu] += part[:, no + 2 * nm:]
+    T[iy] = Yp
+    return T
+
+
+def sampled_abscissa(case: SpectrumCase, dt: float, params: PlateParameters | None = None,
+                     cache_dir=None) -> float:
+    """Slowest decay rate [1/s] of the sampled loop: ``log max |mu| / dt`` of :func:`sampled_closed_loop`."""
+    params = PlateParameters() if params is None else params
+    of = output_feedback(params, case, cache_dir)
+    plant = RiemannPlant(RiemannModel(params, case.n), nx=case.plant_nx, input="physical")
+    mu = np.linalg.eigvals(sampled_closed_loop(of, plant, dt))
+    return float(np.log(np.abs(mu).max()) / dt)
