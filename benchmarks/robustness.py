@@ -107,16 +107,20 @@ def main(argv=None) -> int:
     ap.add_argument("--scheduler", default=None)
     a = ap.parse_args(argv)
     out: dict[str, list] = {"spectra": [], "plate": []}
-    with local_client(a.workers, a.scheduler) as client:
-        if a.only in (None, "spectra"):
-            cases = spectrum_cases(a.quick)
+    # One cluster per sweep: an FMU's slave imports the project's packages into its worker's
+    # sys.modules, so a worker that ran the in-process spectra must not host FMUs afterwards
+    # (were the sources edited in between, it would mix two versions).
+    if a.only in (None, "spectra"):
+        cases = spectrum_cases(a.quick)
+        with local_client(a.workers, a.scheduler) as client:
             rows = map_parallel(spectrum_row, cases, client=client, title="spectra",
                                 names=[f"{c.mode}-{c.n}-{c.delta}-{c.observer_nx}-{c.plant_nx}" for c in cases])
-            out["spectra"] = sorted(rows, key=lambda r: (r["mode"], r["n"], r["delta"], r["observer_nx"], r["plant_nx"]))
-        if a.only in (None, "plate"):
-            from build_fmus import build
+        out["spectra"] = sorted(rows, key=lambda r: (r["mode"], r["n"], r["delta"], r["observer_nx"], r["plant_nx"]))
+    if a.only in (None, "plate"):
+        from build_fmus import build
 
-            bundle = FmuBundle.from_paths(build(REPO / "dist", quiet=True))
+        bundle = FmuBundle.from_paths(build(REPO / "dist", quiet=True))
+        with local_client(a.workers, a.scheduler) as client:
             out["plate"] = [plate_row(r) for r in run_sweep(plate_cases(a.quick), bundle, client=client, title="plate")]
     if a.json:
         print(json.dumps(out, indent=1))
