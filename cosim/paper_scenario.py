@@ -8,7 +8,9 @@ paper's undamped plate from the paper's initial state:
 * the paper's design (``collocated = false``) at the paper's gains, ``delta = 5``,
   observer gains ``5``;
 * the collocated design (``docs/collocated.md``, the default) at the paper's gains;
-* the collocated design at ``delta = 1``;
+* the collocated design at ``delta = 1``, and the same from the paper's state without its
+  part the plate grid does not resolve (the plate's ``ic_filter = true``,
+  ``docs/plate_initial_state.md``);
 
 and, with ``--damping D > 0``, a fifth: the paper's design on a plate with Kelvin-Voigt
 damping D. Each runs 10 s at a 1 ms communication step with :mod:`cosim.master`; the
@@ -56,7 +58,8 @@ class ScenarioResult:
     runs : dict of CosimResult
         ``"open_loop"`` (control off), ``"paper_design"`` (the paper's design),
         ``"collocated"`` (the collocated design, same gains), ``"collocated_delta1"``
-        (``delta = 1``), all on the paper's undamped plate, and with damping
+        (``delta = 1``), ``"collocated_delta1_filtered"`` (the same with the plate's
+        ``ic_filter``), all on the paper's undamped plate, and with damping
         ``"paper_design_damped"`` (Kelvin-Voigt damping in the plant).
     fits : dict of DecayFit
         Energy decay of the closed loops, fitted on ``[3.5 sqrt(eps), 8]`` s.
@@ -161,6 +164,7 @@ def run_paper_scenario(
         "paper_design": (delta, paper, {}),
         "collocated": (delta, {"collocated": True}, {}),
         "collocated_delta1": (one, {"collocated": True}, {}),
+        "collocated_delta1_filtered": (one, {"collocated": True}, {"ic_filter": True}),
     }
     if damping > 0:
         plan["paper_design_damped"] = (delta, paper, {"damping": damping})
@@ -173,8 +177,7 @@ def run_paper_scenario(
     designed = {name: designed_energy_rate(params, d, l) for name, (d, _, _) in plan.items()}
     # after 3.5 sqrt(eps) the observer has converged and the target state vanished; a shorter
     # run (a smoke test) fits its second half
-    t_fit = min(3.5 * math.sqrt(params.eps), stop / 2)
-    t_end = FIT_END if stop > FIT_END else stop
+    t_fit, t_end = (3.5 * math.sqrt(params.eps), FIT_END) if stop > FIT_END else (stop / 2, stop)
     fits = {name: fit_decay_rate(res.time, res["energy"], t_start=t_fit, t_end=t_end,
                                  floor=res["energy"][0] * 1e-13)
             for name, res in runs.items() if name != "open_loop"}
@@ -216,12 +219,14 @@ def _draw(runs: dict[str, CosimResult], fits: dict[str, DecayFit], designed: dic
                                         f"Output-feedback boundary loads at x = 1 ({tag})")
     labels = {"open_loop": "open loop", "paper_design": "paper's design",
               "collocated": "collocated design", "collocated_delta1": "collocated design, delta = 1",
+              "collocated_delta1_filtered": "collocated design, delta = 1, ic_filter",
               "paper_design_damped": f"paper's design, plate damping {damping:g}"}
     E0 = {n: float(np.interp(fits[n].t_start, r.time, r["energy"])) for n, r in runs.items() if n in fits}
     figs["energy"] = figures.energy(
         [(labels[n], r.time, r["energy"]) for n, r in runs.items()],
         [(labels[n], fits[n], E0[n]) for n in fits],
-        [(f"design ({labels[n]})", designed[n], fits[n].t_start, E0[n]) for n in ("collocated", "collocated_delta1")],
+        [(f"design ({labels[n]})", designed[n], fits[n].t_start, E0[n])
+         for n in ("collocated", "collocated_delta1_filtered")],
         out / "energy.png", f"Energy on the undamped plate, gains delta = {tuple(delta)}, l = {tuple(l)}")
     return figs
 

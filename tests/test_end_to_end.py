@@ -114,7 +114,8 @@ def test_open_loop_with_estimation_grows(project_fmus):
 def test_paper_scenario_writes_its_figures(project_fmus, tmp_path):
     fmu_dir = project_fmus["ElasticPlate"].parent
     res = run_paper_scenario(out_dir=tmp_path, fmu_dir=fmu_dir, stop=0.5, show_plot=False, damping=1e-3)
-    assert set(res.runs) == {"open_loop", "paper_design", "collocated", "collocated_delta1", "paper_design_damped"}
+    assert set(res.runs) == {"open_loop", "paper_design", "collocated", "collocated_delta1",
+                             "collocated_delta1_filtered", "paper_design_damped"}
     for name in ("open_loop", "closed_w", "closed_alpha", "closed_beta", "observer_errors", "controls",
                  "energy"):
         p = res.figures[name]
