@@ -14,17 +14,23 @@ step; the outputs after the step are the loads for ``t + h``. A master that
 steps the plant first and gives the controller the plant's new outputs before
 its step (Gauss-Seidel, as :mod:`cosim.master` does) applies the loads with no
 delay; a Jacobi master adds one step of delay.
+
+Host calls go through :func:`fmu_plate.fmi_guard.guarded` (refusals are
+statuses, no reference cycle); the FMU state is serialized as plain arrays by
+:mod:`fmu_plate.state_bytes` (``docs/fmi_hardening.md``).
 """
 from __future__ import annotations
 
 import math
-import pickle
+from typing import Any
 
 import numpy as np
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
 from fmu_controller.controller import MEASUREMENTS, ControllerSettings, MeasurementError, PlateControllerCore
+from fmu_plate import state_bytes
+from fmu_plate.fmi_guard import HostError, guarded, refuse_static
 from fmu_plate.fmu_config import load_build_config
 from fmu_plate.parameters import PlateParameters
 
@@ -54,8 +60,18 @@ _PLATE_DOC = {
 }
 
 
+@guarded()
 class PlateController(Fmi2Slave):
     """Observer-based backstepping boundary controller of the 2-D plate (Huang & Wang)."""
+
+    #: Bounds checked when the host sets a parameter (fmu_plate.fmi_guard): beyond them the
+    #: kernels would take hours or overflow. The physics is checked by ControllerSettings.
+    HOST_LIMITS = {**{name: (1e-6, 1e6) for name in ("eps", "mu1", "mu2", "a", "L")},
+                   "theta": (0.0, 1e6), "xi": (0.0, 1e6), "N": (0, NS - 2), "observer_nx": (8, 2000),
+                   "kernel_dx": (1e-3, 0.1),
+                   **{f"{p}{i}": (1e-6, 1e3) for p in ("delta", "l") for i in (1, 2, 3)}}
+    #: Longest sample time (s): the exact re-discretization overflows far beyond it.
+    HOST_MAX_STEP = 1.0
 
     author = "plate-flutter-fmu"
     description = ("Observer-based boundary flutter suppression of a 2-D elastic plate: free-edge "
@@ -80,6 +96,7 @@ class PlateController(Fmi2Slave):
         self._diag_stale = False   # fields/energy_hat need recomputing
         self._fresh_inputs = False  # inputs set since the outputs were last evaluated
         self._time = 0.0
+        self._settings: dict[str, Any] = {}  # parameters the state belongs to, fixed at initialization
 
         par = dict(causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
                    initial=Fmi2Initial.exact)
@@ -163,11 +180,7 @@ class PlateController(Fmi2Slave):
         if lo >= self._vr_meas0 and hi < self._vr_loads0:
             return self._meas.ravel()[v - self._vr_meas0].tolist()
         if lo >= self._vr_loads0:
-            try:
-                self._refresh_outputs()
-            except MeasurementError as exc:
-                self.log(str(exc), Fmi2Status.error)
-                raise
+            self._refresh_outputs()  # a MeasurementError is logged by the guard (fmi2Error)
             if hi < self._vr_diag0:
                 return self._loads.ravel()[v - self._vr_loads0].tolist()
             energy, fields = self._diagnostics()
@@ -184,7 +197,11 @@ class PlateController(Fmi2Slave):
         super().set_real(vrs, values)
 
     # ------------------------------------------------------------------ FMI calls
-    def _settings(self) -> ControllerSettings:
+    @staticmethod
+    def _plain(value: Any) -> bool | int | float:
+        return value if isinstance(value, bool) else int(value) if isinstance(value, int) else float(value)
+
+    def _controller_settings(self) -> ControllerSettings:
         params = PlateParameters(**{name: getattr(self, name) for name in _PLATE_DOC})
         return ControllerSettings(
             params=params, N=self.N, delta=(self.delta1, self.delta2, self.delta3),
@@ -192,14 +209,16 @@ class PlateController(Fmi2Slave):
             field_rows=NXF, observer_nx=self.observer_nx, kernel_dx=self.kernel_dx)
 
     def exit_initialization_mode(self) -> None:
-        # Invalid parameters raise here with a message that names them (fmi2Error to the host).
+        # Invalid parameters are refused with a message that names them (fmi2Error to the host).
         try:
-            settings = self._settings()
+            settings = self._controller_settings()
             # dt is not known before the first doStep: 1 ms (the paper's) until then
             self.core = PlateControllerCore(settings, dt=1e-3)
-        except Exception as exc:
-            self.log(f"PlateController initialization failed: {exc}", Fmi2Status.error)
-            raise
+        except ValueError as exc:
+            raise HostError(f"PlateController initialization failed: {exc}") from exc
+        self._settings = {v.name: self._plain(getattr(self, v.name)) for v in self.vars.values()
+                          if v.causality == Fmi2Causality.parameter}
+        self._settings.update(stations=NS, field_rows=NXF)
         self._fresh_inputs = True
         self._diag_stale = True
 
@@ -225,25 +244,41 @@ class PlateController(Fmi2Slave):
         return True
 
     # ------------------------------------------------------------------ FMU state
-    def _get_fmu_state(self) -> dict:
-        return {"core": None if self.core is None else self.core.get_state(), "meas": self._meas.copy(),
-                "loads": self._loads.copy(), "fresh": self._fresh_inputs, "time": self._time}
+    def _get_fmu_state(self) -> state_bytes.FmuState:
+        core = self.core.get_state()  # the guard allows this only after initialization
+        scalars = {"started": bool(core["started"]), "steps": int(core["steps"]), "fresh": bool(self._fresh_inputs),
+                   "time": float(self._time)}
+        arrays = {"meas": self._meas.copy(), "loads": self._loads.copy(), "core_loads": core["loads"],
+                  "buf": core["buf"], "U": core["U"]}
+        return state_bytes.FmuState("PlateController", dict(self._settings), scalars, arrays)
 
-    def _set_fmu_state(self, state: dict) -> None:
-        if state["core"] is not None:
-            if self.core is None:
-                self.core = PlateControllerCore(self._settings(), dt=1e-3)
-            self.core.set_state(state["core"])
-        self._meas = np.array(state["meas"], dtype=float)
-        self._loads = np.array(state["loads"], dtype=float)
-        self._fresh_inputs = bool(state["fresh"])
-        self._time = float(state["time"])
+    def _set_fmu_state(self, state: Any) -> None:
+        core = self.core
+        shapes = {"meas": self._meas.shape, "loads": self._loads.shape, "core_loads": core.loads.shape,
+                  "buf": core._buf.shape, "U": core._U.shape}
+        state = state_bytes.check_state(state, "PlateController", self._settings, shapes,
+                                        ("started", "steps", "fresh", "time"))
+        a, sc = state.arrays, state.scalars
+        core.set_state({"started": sc["started"], "steps": sc["steps"], "loads": a["core_loads"],
+                        "buf": a["buf"], "U": a["U"]})
+        self._meas = np.array(a["meas"], dtype=float)
+        self._loads = np.array(a["loads"], dtype=float)
+        self._fresh_inputs = bool(sc["fresh"])
+        self._time = float(sc["time"])
         self._diag_stale = True
 
     @staticmethod
-    def _fmu_state_to_bytes(state: dict) -> bytes:
-        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+    def _fmu_state_to_bytes(state: Any) -> bytes:
+        if not isinstance(state, state_bytes.FmuState):
+            return refuse_static("fmi2SerializeFMUstate", HostError(f"{state!r} is not an FMU state"), b"")
+        return state_bytes.pack(state)
 
     @staticmethod
-    def _fmu_state_from_bytes(data: bytes) -> dict:
-        return pickle.loads(data)
+    def _fmu_state_from_bytes(data: bytes) -> state_bytes.FmuState | None:
+        try:  # plain arrays and JSON: host bytes are parsed, never unpickled
+            state = state_bytes.unpack(data)
+            if state.kind != "PlateController":
+                raise state_bytes.StateBytesError(f"state of {state.kind!r} cannot be restored into PlateController")
+        except state_bytes.StateBytesError as exc:
+            return refuse_static("fmi2DeSerializeFMUstate", exc, None)
+        return state

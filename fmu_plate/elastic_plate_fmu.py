@@ -24,12 +24,12 @@ about a hundred microseconds and the two energies a few milliseconds (they need
 the whole field), so read ``energy`` at output intervals rather than every step.
 
 The slave module name differs from the controller's (pythonfmu issue 228: FMUs in
-one process share ``sys.modules``). A host that is not Python needs libpython
-preloaded on Linux (``LD_PRELOAD``).
+one process share ``sys.modules``). The FMI entry points are wrapped by
+:func:`fmu_plate.fmi_guard.guarded` (refusals are statuses, no reference cycle) and
+the FMU state is serialized by :mod:`fmu_plate.state_bytes` (``docs/fmi_hardening.md``).
 """
 from __future__ import annotations
 
-import io
 import math
 from typing import Any
 
@@ -38,6 +38,8 @@ from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, In
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
+from fmu_plate import state_bytes
+from fmu_plate.fmi_guard import HostError, guarded, refuse_static
 from fmu_plate.fmu_config import field_x_grid, load_build_config
 from fmu_plate.parameters import ParameterError, PlateParameters
 from fmu_plate.plate2d import (
@@ -103,8 +105,11 @@ _INPUT_DESC = {
 
 # value kinds of the real buffer
 _PAR, _IN, _EDGE, _ENERGY, _FIELD = range(5)
+#: Most internal sub-steps one doStep may take: a host's huge step is refused, not run for hours.
+MAX_SUBSTEPS = 100_000
 
 
+@guarded(host_errors=(PlateError,))
 class ElasticPlate(Fmi2Slave):
     """The 2-D elastic plate (paper ``eq_2dwave``) under boundary control at x = 1."""
 
@@ -116,6 +121,9 @@ class ElasticPlate(Fmi2Slave):
     # No step size: a host's longer communication steps are split internally into
     # dt_max sub-steps, so the accuracy does not depend on the host's choice.
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0)
+    #: Bounds checked when the host sets a parameter (fmu_plate.fmi_guard): beyond them an
+    #: initialization would take hours or the memory of the machine.
+    HOST_LIMITS = {"nx": (1, 64), "x_order": (1, 6), "ny_per_station": (1, 16), "dt_max": (1e-7, 1.0)}
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
@@ -123,6 +131,7 @@ class ElasticPlate(Fmi2Slave):
         # discretization is built in exit_initialization_mode.
         self._model: PlateModel | None = None
         self._state: PlateState | None = None
+        self._settings: dict[str, Any] = {}  # parameters the state belongs to, fixed at initialization
         self._start_time = 0.0
         self._kind: list[int] = []
         self._values: list[float] = []
@@ -202,11 +211,11 @@ class ElasticPlate(Fmi2Slave):
                 raise ParameterError(f"dt_max = {values['dt_max']!r} must be > 0")
             model = PlateModel(params, grid, damping=values["damping"], dt_max=values["dt_max"])
             state = model.initial_state(values["ic_scale"], t0=self._start_time)
-        except (ParameterError, PlateError) as exc:
-            msg = f"ElasticPlate initialization failed: {exc}"
-            self.log(msg, Fmi2Status.error)
-            raise ParameterError(msg) from exc
+        except (ParameterError, PlateError) as exc:  # logged by the guard, fmi2Error
+            raise HostError(f"ElasticPlate initialization failed: {exc}") from exc
         self._model, self._state = model, state
+        self._settings = {**values, **{name: int(getattr(self, name)) for name in INTEGER_PARAMETERS},
+                          "stations": NS, "field_rows": NXF}
         self._mark_stale()
 
     def do_step(self, current_time: float, step_size: float) -> bool:
@@ -216,6 +225,10 @@ class ElasticPlate(Fmi2Slave):
         if abs(current_time - self._state.t) > 0.5 * abs(step_size) + 1e-12:
             self.log(f"doStep at t = {current_time!r}, but the plate is at t = {self._state.t!r}; step refused",
                      Fmi2Status.discard)
+            return False
+        if step_size > MAX_SUBSTEPS * self._model.dt_max:
+            self.log(f"doStep of {step_size!r} s needs more than {MAX_SUBSTEPS} sub-steps of dt_max = "
+                     f"{self._model.dt_max!r} s; step refused", Fmi2Status.error)
             return False
         u = self._buf[self._in_vr]
         try:
@@ -280,28 +293,34 @@ class ElasticPlate(Fmi2Slave):
         self._buf[v] = np.asarray(values, dtype=float)
 
     # ------------------------------------------------------------------ FMU state
-    def _get_fmu_state(self) -> dict[str, Any]:
+    def _get_fmu_state(self) -> state_bytes.FmuState:
         if self._state is None:
-            raise RuntimeError("getFMUstate before initialization is not supported")
-        return {"t": self._state.t, "z": self._state.z.copy(), "inputs": self._buf[self._in_vr].copy()}
+            raise HostError("getFMUstate before initialization is not supported")
+        return state_bytes.FmuState("ElasticPlate", dict(self._settings), {"t": float(self._state.t)},
+                                    {"z": self._state.z.copy(), "inputs": self._buf[self._in_vr].copy()})
 
-    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+    def _set_fmu_state(self, state: Any) -> None:
         if self._model is None:
-            raise RuntimeError("setFMUstate before initialization is not supported")
-        z = np.array(state["z"], dtype=complex)  # copy: a saved state can be restored many times
-        if z.shape != self._model.rest_state().z.shape:
-            raise ValueError(f"FMU state of shape {z.shape} does not fit this discretization")
-        self._state = PlateState(float(state["t"]), z)
-        self._buf[self._in_vr] = np.asarray(state["inputs"], dtype=float)
+            raise HostError("setFMUstate before initialization is not supported")
+        shapes = {"z": self._model.rest_state().z.shape, "inputs": self._in_vr.shape}
+        state = state_bytes.check_state(state, "ElasticPlate", self._settings, shapes, ("t",))
+        # copies: a saved state can be restored many times
+        self._state = PlateState(float(state.scalars["t"]), np.array(state.arrays["z"], dtype=complex))
+        self._buf[self._in_vr] = state.arrays["inputs"]
         self._mark_stale()
 
     @staticmethod
-    def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
-        buf = io.BytesIO()
-        np.savez(buf, t=np.float64(state["t"]), z=state["z"], inputs=state["inputs"])
-        return buf.getvalue()
+    def _fmu_state_to_bytes(state: Any) -> bytes:
+        if not isinstance(state, state_bytes.FmuState):
+            return refuse_static("fmi2SerializeFMUstate", HostError(f"{state!r} is not an FMU state"), b"")
+        return state_bytes.pack(state)
 
     @staticmethod
-    def _fmu_state_from_bytes(data: bytes) -> dict[str, Any]:
-        with np.load(io.BytesIO(bytes(data)), allow_pickle=False) as f:  # never unpickle host data
-            return {"t": float(f["t"]), "z": f["z"].copy(), "inputs": f["inputs"].copy()}
+    def _fmu_state_from_bytes(data: bytes) -> state_bytes.FmuState | None:
+        try:  # plain arrays and JSON: host bytes are parsed, never unpickled
+            state = state_bytes.unpack(data)
+            if state.kind != "ElasticPlate":
+                raise state_bytes.StateBytesError(f"state of {state.kind!r} cannot be restored into ElasticPlate")
+        except state_bytes.StateBytesError as exc:
+            return refuse_static("fmi2DeSerializeFMUstate", exc, None)
+        return state

@@ -1,0 +1,304 @@
+"""Host-facing guard of the pythonfmu slaves: refusals become statuses, not fatal errors.
+
+pythonfmu 0.7 answers every Python exception that leaves a slave method with
+``fmi2Fatal`` and releases the instance's Python objects, which
+``fmi2FreeInstance`` then releases a second time (``docs/fmi_hardening.md``,
+"pythonfmu 0.7"). A call that returns normally is ``fmi2OK`` (``do_step``
+returning False is ``fmi2Discard``). The FMUs' entry library, the shim
+``shim/fmi2_shim.c``, adds a status channel: the status of a call is the worst
+status of the messages the slave logged during it. So :func:`guarded` makes a
+slave
+
+- check every call against the FMI state machine, the value references and
+  their types, causality, variability and the limits the slave declares;
+- turn a refusal (a :class:`HostError`, or one of the errors host data cause in
+  the cores: ``ValueError``, ``TypeError``, ``ArithmeticError``, ``LookupError``
+  and the slave's own ``host_errors``) into a logged message with status
+  ``fmi2Error`` (or the status the :class:`HostError` carries) and a normal
+  return, which leaves the instance as it was;
+- let any other exception (a broken invariant) through as ``fmi2Fatal``,
+  after pinning the objects pythonfmu releases twice, so that
+  ``fmi2FreeInstance`` cannot crash;
+- hold no reference cycle: the variables' getter and setter closures refer to
+  the slave through a weak proxy, so a freed instance goes away by reference
+  counting, without the cyclic collector (``docs/fmi_hardening.md``, "Leak").
+
+Without the shim (an FMU built on a machine without a C compiler, which
+``build_fmus.py`` reports) a logged refusal would be reported as ``fmi2OK``,
+so there the guard raises as before (``fmi2Fatal``), except in ``do_step``
+(``fmi2Discard``). The entry is read from ``resources/build_info.json``.
+"""
+from __future__ import annotations
+
+import functools
+import json
+import math
+import sys
+import threading
+import types
+import weakref
+from pathlib import Path
+from typing import Any, Callable
+
+from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real, String
+
+__all__ = ["HostError", "guarded", "last_caller", "refuse_static", "status_channel"]
+
+INSTANTIATED, INITIALIZATION, STEP, TERMINATED = "instantiated", "initialization", "step", "terminated"
+_TYPES = {"real": Real, "integer": Integer, "boolean": Boolean, "string": String}
+_DEFAULTS = {"real": 0.0, "integer": 0, "boolean": False, "string": ""}
+_INT32 = (-(2**31), 2**31 - 1)
+
+#: Objects pythonfmu releases once more than it owns after an exception (and the
+#: slave modules' dicts, see :func:`_keep_module_dict`): kept alive for the process.
+_PINNED: list[Any] = []
+_TLS = threading.local()
+_CHANNEL: dict[str, bool] = {}
+
+
+class HostError(Exception):
+    """A call or value of the host that the FMU refuses (not a fault of the FMU).
+
+    Parameters
+    ----------
+    message : str
+        Names what was refused and why.
+    status : Fmi2Status
+        ``Fmi2Status.error`` (default) or ``Fmi2Status.discard``.
+    """
+
+    def __init__(self, message: str, status: Fmi2Status = Fmi2Status.error) -> None:
+        super().__init__(message)
+        self.status = status
+
+
+def status_channel(slave: Any) -> bool:
+    """True when the FMU's entry library turns logged statuses into call statuses (the shim)."""
+    res = getattr(slave, "resources", None)
+    if not res:
+        return False
+    if res not in _CHANNEL:
+        try:
+            info = json.loads((Path(res) / "build_info.json").read_text())
+            platform = "linux64" if sys.platform.startswith("linux") else "win64"
+            _CHANNEL[res] = info.get("entry", {}).get(platform) == "shim"
+        except (OSError, ValueError, AttributeError):
+            _CHANNEL[res] = False
+    return _CHANNEL[res]
+
+
+def last_caller() -> Any:
+    """The slave instance of the latest guarded call on this thread, or None.
+
+    pythonfmu calls ``_fmu_state_from_bytes`` on the class, without the instance;
+    the shim makes an empty ``fmi2SetReal`` on the instance just before, so this is
+    the instance being deserialized into.
+    """
+    ref = getattr(_TLS, "caller", None)
+    return None if ref is None else ref()
+
+
+# --------------------------------------------------------------------------- prechecks
+def _phase(slave: Any) -> str:
+    return slave.__dict__.get("_fmi_phase", INSTANTIATED)
+
+
+def _require(slave: Any, call: str, *phases: str) -> None:
+    if _phase(slave) not in phases:
+        raise HostError(f"{call} is not allowed now (instance is {_phase(slave)}; allowed when "
+                        f"{' or '.join(phases)})")
+
+
+def _finite(call: str, **values: float | None) -> None:
+    for name, v in values.items():
+        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v)):
+            raise HostError(f"{call}: {name} = {v!r} must be finite")
+
+
+def _variables(slave: Any, kind: str, vrs: Any) -> list:
+    try:
+        refs = [int(v) for v in vrs]
+    except (TypeError, ValueError):
+        raise HostError(f"value references {vrs!r} are not integers") from None
+    out = []
+    for vr in refs:
+        var = slave.vars.get(vr)
+        if var is None:
+            raise HostError(f"value reference {vr} does not exist (0..{len(slave.vars) - 1})")
+        if not isinstance(var, _TYPES[kind]):
+            raise HostError(f"value reference {vr} ({var.name}) is not of type {kind.capitalize()}")
+        out.append(var)
+    return out
+
+
+def _check_set(slave: Any, kind: str, vrs: Any, values: Any) -> None:
+    variables = _variables(slave, kind, vrs)
+    values = list(values)
+    if len(values) != len(variables):
+        raise HostError(f"{len(values)} values for {len(variables)} value references")
+    limits = getattr(slave, "HOST_LIMITS", {})
+    for var, value in zip(variables, values):
+        if var.causality == Fmi2Causality.input:
+            continue
+        if var.causality != Fmi2Causality.parameter:
+            raise HostError(f"{var.name} ({var.causality.name}) cannot be set")
+        if var.variability == Fmi2Variability.fixed and _phase(slave) not in (INSTANTIATED, INITIALIZATION):
+            raise HostError(f"{var.name} is a fixed parameter: it cannot be set after initialization")
+        lo, hi = limits.get(var.name, _INT32 if kind == "integer" else (None, None))
+        if kind in ("real", "integer") and ((lo is not None and not value >= lo) or (hi is not None and not value <= hi)):
+            raise HostError(f"{var.name} = {value!r} is outside [{lo}, {hi}]")
+
+
+# --------------------------------------------------------------------------- wrapping
+def _refuse(slave: Any, call: str, exc: BaseException, fallback: Any, soft: bool) -> Any:
+    status = exc.status if isinstance(exc, HostError) else Fmi2Status.error
+    slave.log(f"{call} refused: {exc}", status)
+    if soft or status_channel(slave):
+        return fallback
+    _pin(slave)
+    raise exc
+
+
+def _pin(slave: Any) -> None:
+    # handle_py_exception releases pClass_, pInstance_ and pMessages_, and the
+    # instance's destructor releases them again: one extra reference each.
+    _PINNED.extend([slave, type(slave), slave.log_queue])
+
+
+def _entry(method: Callable, call: str, check: Callable | None, fallback: Callable[..., Any],
+           errors: tuple, after: str | None = None, soft: bool = False) -> Callable:
+    @functools.wraps(method)
+    def wrapper(self, *args):
+        if not isinstance(self, weakref.ProxyTypes):  # a getter calling through the weak proxy
+            _TLS.caller = weakref.ref(self)
+        try:
+            if check is not None:
+                check(self, *args)
+            result = method(self, *args)
+        except errors as exc:
+            return _refuse(self, call, exc, fallback(*args), soft)
+        except BaseException:
+            _pin(self)
+            raise
+        if after is not None:
+            self.__dict__["_fmi_phase"] = after
+        return result
+
+    return wrapper
+
+
+def _weaken(slave: Any) -> None:
+    """Replace the strong references to ``slave`` in its variables' accessors by a weak proxy."""
+    proxy = weakref.proxy(slave)
+    for var in slave.vars.values():
+        for attr in ("getter", "setter"):
+            fn = getattr(var, attr)
+            if isinstance(fn, types.MethodType) and fn.__self__ is slave:
+                setattr(var, attr, types.MethodType(fn.__func__, proxy))
+            elif isinstance(fn, types.FunctionType) and fn.__closure__:
+                cells = tuple(types.CellType(proxy) if c.cell_contents is slave else c for c in fn.__closure__)
+                if any(a is not b for a, b in zip(cells, fn.__closure__)):
+                    new = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__, cells)
+                    new.__kwdefaults__ = fn.__kwdefaults__
+                    setattr(var, attr, new)
+
+
+def _keep_module_dict(cls: type) -> None:
+    # pythonfmu 0.7's findClass releases the borrowed dict of the slave module once
+    # per fmi2Instantiate; one reference per construction keeps the count >= what
+    # is owned (docs/fmi_hardening.md, "Crash at exit").
+    module = sys.modules.get(cls.__module__)
+    if module is not None:
+        _PINNED.append(module.__dict__)
+
+
+def guarded(host_errors: tuple[type[BaseException], ...] = ()) -> Callable[[type], type]:
+    """Class decorator: guard the FMI entry points of a pythonfmu slave class.
+
+    Parameters
+    ----------
+    host_errors : tuple of exception types
+        Errors of the slave's core that host data cause, besides ``ValueError``,
+        ``TypeError``, ``ArithmeticError``, ``LookupError`` and :class:`HostError`.
+
+    Returns
+    -------
+    callable
+        The decorator; it returns the class itself, changed in place.
+    """
+    errors = (HostError, ValueError, TypeError, ArithmeticError, LookupError) + tuple(host_errors)
+
+    def decorate(cls: type) -> type:
+        init = cls.__init__
+
+        @functools.wraps(init)
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            init(self, *args, **kwargs)
+            _weaken(self)
+            _keep_module_dict(cls)
+
+        cls.__init__ = __init__
+        none = lambda *a: None  # noqa: E731
+        table = {
+            "setup_experiment": ("fmi2SetupExperiment", lambda s, t, *a: (_require(s, "fmi2SetupExperiment", INSTANTIATED),
+                                                                      _finite("fmi2SetupExperiment", startTime=t)),
+                                 none, None),
+            "enter_initialization_mode": ("fmi2EnterInitializationMode",
+                                          lambda s: _require(s, "fmi2EnterInitializationMode", INSTANTIATED),
+                                          none, INITIALIZATION),
+            "exit_initialization_mode": ("fmi2ExitInitializationMode",
+                                         lambda s: _require(s, "fmi2ExitInitializationMode", INITIALIZATION),
+                                         none, STEP),
+            "terminate": ("fmi2Terminate", lambda s: _require(s, "fmi2Terminate", INITIALIZATION, STEP),
+                          none, TERMINATED),
+            "_get_fmu_state": ("fmi2GetFMUstate", lambda s: _require(s, "fmi2GetFMUstate", STEP, TERMINATED),
+                               none, None),
+            "_set_fmu_state": ("fmi2SetFMUstate", lambda s, st: _require(s, "fmi2SetFMUstate", STEP, TERMINATED),
+                               none, None),
+        }
+        for name, (call, check, fallback, after) in table.items():
+            setattr(cls, name, _entry(getattr(cls, name), call, check, fallback, errors, after))
+        setattr(cls, "do_step", _entry(cls.do_step, "fmi2DoStep", _check_step, lambda *a: False, errors, soft=True))
+        for kind in _TYPES:
+            get, put = getattr(cls, f"get_{kind}"), getattr(cls, f"set_{kind}")
+            setattr(cls, f"get_{kind}", _entry(
+                get, f"fmi2Get{kind.capitalize()}", functools.partial(_check_get, kind=kind),
+                lambda vrs, d=_DEFAULTS[kind]: [d] * len(vrs), errors))
+            setattr(cls, f"set_{kind}", _entry(
+                put, f"fmi2Set{kind.capitalize()}", functools.partial(_check_set_entry, kind=kind), none, errors))
+        return cls
+
+    return decorate
+
+
+def _check_step(slave: Any, t: float, h: float) -> None:
+    _require(slave, "fmi2DoStep", STEP)
+    _finite("fmi2DoStep", currentCommunicationPoint=t, communicationStepSize=h)
+    h_max = getattr(slave, "HOST_MAX_STEP", math.inf)
+    if not 0.0 < h <= h_max:
+        raise HostError(f"fmi2DoStep: communicationStepSize = {h!r} must be in (0, {h_max:g}]")
+
+
+def refuse_static(call: str, exc: BaseException, fallback: Any) -> Any:
+    """Refuse in a static slave method (state (de)serialization) on behalf of :func:`last_caller`.
+
+    With the shim the refusal is logged on the calling instance and ``fallback``
+    returned (the call's status becomes ``fmi2Error``); without it ``exc`` is raised
+    (``fmi2Fatal``, after pinning what pythonfmu then releases twice).
+    """
+    caller = last_caller()
+    if caller is not None and status_channel(caller):
+        caller.log(f"{call} refused: {exc}", Fmi2Status.error)
+        return fallback
+    if caller is not None:
+        _pin(caller)
+    raise exc
+
+
+def _check_get(slave: Any, vrs: Any, *, kind: str) -> None:
+    _variables(slave, kind, vrs)
+
+
+def _check_set_entry(slave: Any, vrs: Any, values: Any, *, kind: str) -> None:
+    _check_set(slave, kind, vrs, values)
