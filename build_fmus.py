@@ -20,6 +20,15 @@ After the build, ``modelDescription.xml`` is patched where pythonfmu 0.7 leaves
 it incomplete (it writes no ``ModelStructure/InitialUnknowns``), and the FMU must
 pass :func:`fmpy.validation.validate_fmu` with no problem, or the build fails.
 
+On Linux, when a C compiler (``gcc`` or ``cc``) is found, the FMU's entry library
+``binaries/linux64/<name>.so`` is the shim ``shim/fmi2_shim.c`` compiled here: it
+loads the libpython of the building interpreter (recorded at build time) with
+``RTLD_GLOBAL``, then pythonfmu's library, renamed ``<name>.pythonfmu.so``, and
+forwards the FMI calls, with the status channel of :mod:`fmu_plate.fmi_guard`
+(``docs/fmi_hardening.md``). Without a compiler the build keeps pythonfmu's
+library as the entry and says so on stderr; a host that is not Python then needs
+``LD_PRELOAD``, and refusals are ``fmi2Fatal``.
+
 A build is skipped when ``DIR/<name>.fmu`` was built from the same inputs: the
 SHA-256 of the slave script, the bundled package files, the build options, the
 pythonfmu version and this script is stored in the FMU as
@@ -35,6 +44,7 @@ import os
 import shutil
 import subprocess
 import sys
+import sysconfig
 import tempfile
 import zipfile
 from dataclasses import dataclass
@@ -69,6 +79,8 @@ BUILD_INFO = "build_info.json"
 RUNTIME_MODULES: frozenset[str] = frozenset({"numpy", "scipy", "pythonfmu"})
 #: FMI capability flags written into ``<CoSimulation>``.
 MODEL_OPTIONS: dict[str, bool] = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
+#: Source of the FMUs' entry library on Linux (see the module docstring).
+SHIM_SOURCE = REPO / "shim" / "fmi2_shim.c"
 
 
 class BuildError(RuntimeError):
@@ -316,9 +328,52 @@ def patch_model_description(xml: bytes) -> bytes:
         indent="  ", encoding="UTF-8")
 
 
-def _finish(raw_fmu: Path, target: Path, info: dict) -> None:
-    """Copy ``raw_fmu`` to ``target`` with the patched model description and build info."""
+# --------------------------------------------------------------------------- the entry library (shim)
+def c_compiler() -> str | None:
+    """Path of a C compiler for the shim (``$CC``, ``gcc`` or ``cc``) on Linux, else None."""
+    if not sys.platform.startswith("linux"):
+        return None
+    for name in (os.environ.get("CC"), "gcc", "cc"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+def libpython_paths() -> tuple[str, str]:
+    """The building interpreter's shared libpython: ``(path, soname)``; empty strings if it has none."""
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    soname = sysconfig.get_config_var("INSTSONAME") or ""
+    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
+        return "", ""  # a static interpreter: the shim still gives the status channel to Python hosts
+    for name in (soname, sysconfig.get_config_var("LDLIBRARY") or ""):
+        if name and os.path.isfile(os.path.join(libdir, name)):
+            return os.path.join(libdir, name), soname
+    return "", soname
+
+
+def compile_shim(identifier: str, dest: Path, compiler: str) -> Path:
+    """Compile :data:`SHIM_SOURCE` into ``dest/<identifier>.so`` for the FMU ``identifier``.
+
+    Raises
+    ------
+    BuildError
+        When the compiler fails.
+    """
+    path, soname = libpython_paths()
+    out = dest / f"{identifier}.so"
+    cmd = [compiler, "-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra",
+           f'-DSHIM_INNER="{identifier}.pythonfmu.so"', f'-DSHIM_LIBPYTHON="{path}"',
+           f'-DSHIM_LIBPYTHON_SONAME="{soname}"', "-o", str(out), str(SHIM_SOURCE), "-ldl", "-lpthread"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise BuildError(f"compiling the FMU entry library failed:\n{proc.stderr[-3000:]}")
+    return out
+
+
+def _finish(raw_fmu: Path, target: Path, info: dict, shim: Path | None = None) -> None:
+    """Copy ``raw_fmu`` to ``target`` with the patched model description, build info and entry library."""
     tmp = target.with_name(f".{target.name}.part")
+    entry_so = f"binaries/linux64/{info['model_identifier']}.so"
     with zipfile.ZipFile(raw_fmu) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
         for item in src.infolist():
             data = src.read(item.filename)
@@ -326,6 +381,9 @@ def _finish(raw_fmu: Path, target: Path, info: dict) -> None:
                 data = patch_model_description(data)
             elif item.filename == f"resources/{BUILD_INFO}":
                 continue
+            elif item.filename == entry_so and shim is not None:
+                dst.writestr(entry_so.replace(".so", ".pythonfmu.so"), data)
+                data = shim.read_bytes()
             dst.writestr(item.filename, data)
         dst.writestr(f"resources/{BUILD_INFO}", json.dumps(info, indent=1, sort_keys=True))
     from fmpy.validation import validate_fmu
@@ -399,6 +457,12 @@ def build_fmu(
                          f"rely on (allowed at run time: the standard library, "
                          f"{', '.join(sorted(RUNTIME_MODULES))} and the bundled packages; guard an "
                          f"optional import with try/except ImportError):\n  " + "\n  ".join(foreign))
+    compiler = c_compiler()
+    # what the entry library will be enters the hash: a build with a compiler differs from one without
+    options["entry"] = {"linux64": "shim" if compiler else "pythonfmu", "win64": "pythonfmu"}
+    if compiler:
+        options["shim_sha256"] = hashlib.sha256(SHIM_SOURCE.read_bytes()).hexdigest()
+        options["libpython"] = libpython_paths()[0]
     digest = input_hash(script, pkg_paths, options)
     if name is not None:
         target = out_dir / f"{name}.fmu"
@@ -433,9 +497,15 @@ def build_fmu(
             "packages": [p.name for p in pkg_paths],
             **options,
         }
-        _finish(built[0], target, info)
+        shim = compile_shim(identifier, Path(tmp), compiler) if compiler else None
+        _finish(built[0], target, info, shim)
+    if not compiler:
+        print(f"NOTE: no C compiler found: {target.name} keeps pythonfmu's binary as its entry library; a host "
+              "that is not Python needs libpython in LD_PRELOAD, and refusals are fmi2Fatal "
+              "(docs/fmi_hardening.md)", file=sys.stderr)
     if not quiet:
-        print(f"built: {target} (stations={config.stations}, field_rows={config.field_rows})")
+        print(f"built: {target} (stations={config.stations}, field_rows={config.field_rows}, "
+              f"entry: {'shim' if compiler else 'pythonfmu'})")
     return target, True
 
 
