@@ -59,6 +59,10 @@ def md(fmu_path):
 #: Log messages by instance name. fmpy's native logger proxy keeps one Python
 #: callback per process, so messages are routed by the instance name they carry.
 LOG: dict[str, list[tuple[int, str]]] = {}
+#: Every callbacks struct given to addLoggerProxy, kept for the process: the proxy calls the
+#: last registered logger for every FMU in the process (fmpy's default callbacks too), and a
+#: freed ctypes callback there crashes the next message of any instance.
+_CALLBACKS: list = []
 
 
 def _logger(env, instance, status, category, message):
@@ -80,6 +84,7 @@ class Plate:
         self._cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(byref(self._cb))
+        _CALLBACKS.append(self._cb)
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier="ElasticPlate",
                              instanceName=name)
         self.fmu.instantiate(callbacks=self._cb, loggingOn=True)
@@ -311,9 +316,7 @@ for name, value in json.loads(sys.argv[3]):
         out[name] = None
     except FMICallException as exc:
         out[name] = [exc.status, " ".join(m for _, m in LOG["bad_" + name])]
-    # pythonfmu 0.7 answers a Python exception with fmi2Fatal and has already
-    # released the instance; FMI allows no further call (freeInstance would
-    # release it twice), so the instance is left alone in this throw-away process.
+    plate.fmu.freeInstance()  # after a refused initialization (docs/fmi_hardening.md, "Crash at exit")
 print(json.dumps(out))
 """
 
@@ -329,7 +332,8 @@ def test_bad_parameter_fails_initialization_naming_it(fmu_path):
     for name, words in expected_words.items():
         assert out[name] is not None, f"{name}: initialization did not fail"
         status, text = out[name]
-        assert status == 4 and "initialization failed" in text  # fmi2Fatal: pythonfmu's only error path
+        # fmi2Error, not fmi2Fatal: refused at initialization, or (nx beyond its bounds) when set
+        assert status == 3 and ("initialization failed" in text or "is outside" in text), text
         for word in words:
             assert f"{word}=" in text or f"{word} =" in text, text
 

@@ -242,7 +242,8 @@ _BAD_CHILD = textwrap.dedent("""
     try:
         s.exitInitializationMode()
     except Exception as exc:
-        print("FAILED", exc)
+        print("FAILED", exc, "status", getattr(exc, "status", None))
+        s.freeInstance()  # after a refused initialization: must not crash (docs/fmi_hardening.md)
         sys.exit(0)
     print("INITIALIZED")
 """)
@@ -255,11 +256,12 @@ _BAD_CHILD = textwrap.dedent("""
     ("mu1", 9.0, "ordering"),
 ])
 def test_bad_parameter_fails_initialization_naming_it(ctrl, name, value, needle):
-    # pythonfmu turns the exception into fmi2Fatal and a later freeInstance crashes, so run it apart
+    # in a child process: each case starts from a cold interpreter
     path = ctrl[0]
     proc = subprocess.run([sys.executable, "-c", _BAD_CHILD, str(path), name, str(value)],
                           capture_output=True, text=True, timeout=300)
     assert "FAILED" in proc.stdout, proc.stdout + proc.stderr
+    assert "status 3" in proc.stdout and proc.returncode == 0, proc.stdout + proc.stderr  # fmi2Error, clean exit
     assert needle in proc.stdout + proc.stderr, proc.stdout + proc.stderr
 
 
