@@ -105,6 +105,8 @@ typedef struct {
 
 #define DECLARE(ret, name, args) static ret(*inner_##name) args;
 INNER_FUNCTIONS(DECLARE)
+static void (*inner_finalize)(void); /* pythonfmu's finalizePythonInterpreter */
+static pthread_once_t finalize_once = PTHREAD_ONCE_INIT;
 
 static pthread_once_t load_once = PTHREAD_ONCE_INIT;
 static char load_error[PATH_MAX + 2048]; /* empty: loaded */
@@ -155,7 +157,25 @@ static void load_inner(void)
         return;                                                                                 \
     }
     INNER_FUNCTIONS(RESOLVE)
+    *(void **)&inner_finalize = dlsym(lib, "finalizePythonInterpreter");
+    /* stay loaded until exit, whatever the host dlclose's: the exit handler below lives here */
+    dlopen(info.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
 }
+
+/* pythonfmu finalizes the interpreter it started from its library destructor, which
+   runs after the C++ static destructors of the extension modules (scipy's _uarray)
+   that Python loaded later; Py_FinalizeEx then frees their objects through destroyed
+   statics and corrupts the heap (docs/fmi_hardening.md, "Crash at exit"). An exit
+   handler registered after the first instantiation (after those modules' static
+   constructors) runs before their destructors and finalizes Python while they still
+   exist. A Python host has its own interpreter: pythonfmu's call then does nothing. */
+static void finalize_at_exit(void)
+{
+    if (inner_finalize != NULL)
+        inner_finalize();
+}
+
+static void register_finalize(void) { atexit(finalize_at_exit); }
 
 /* ------------------------------------------------------------------ one instance */
 typedef struct {
@@ -316,6 +336,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
         free(s);
         return NULL;
     }
+    pthread_once(&finalize_once, register_finalize);
     return s;
 }
 
