@@ -65,11 +65,11 @@ class PlateController(Fmi2Slave):
     """Observer-based backstepping boundary controller of the 2-D plate (Huang & Wang)."""
 
     #: Bounds checked when the host sets a parameter (fmu_plate.fmi_guard): beyond them the
-    #: kernels would take hours or overflow. The physics is checked by ControllerSettings.
-    HOST_LIMITS = {**{name: (1e-6, 1e6) for name in ("eps", "mu1", "mu2", "a", "L")},
-                   "theta": (0.0, 1e6), "xi": (0.0, 1e6), "N": (0, NS - 2), "observer_nx": (8, 2000),
-                   "kernel_dx": (1e-3, 0.1),
-                   **{f"{p}{i}": (1e-6, 1e3) for p in ("delta", "l") for i in (1, 2, 3)}}
+    #: kernels would take hours or overflow. Everything else (signs, ordering, N <= Ns - 2) is
+    #: checked by ControllerSettings at initialization, with its own messages.
+    HOST_LIMITS = {**{name: (None, 1e6) for name in ("eps", "mu1", "mu2", "a", "L", "theta", "xi")},
+                   "observer_nx": (None, 2000), "kernel_dx": (1e-3, None),
+                   **{f"{p}{i}": (None, 1e3) for p in ("delta", "l") for i in (1, 2, 3)}}
     #: Longest sample time (s): the exact re-discretization overflows far beyond it.
     HOST_MAX_STEP = 1.0
 

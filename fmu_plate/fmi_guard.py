@@ -277,7 +277,8 @@ def _check_step(slave: Any, t: float, h: float) -> None:
     _finite("fmi2DoStep", currentCommunicationPoint=t, communicationStepSize=h)
     h_max = getattr(slave, "HOST_MAX_STEP", math.inf)
     if not 0.0 < h <= h_max:
-        raise HostError(f"fmi2DoStep: communicationStepSize = {h!r} must be in (0, {h_max:g}]")
+        bound = "> 0" if h_max == math.inf else f"in (0, {h_max:g}]"
+        raise HostError(f"fmi2DoStep: communicationStepSize = {h!r} must be {bound}")
 
 
 def refuse_static(call: str, exc: BaseException, fallback: Any) -> Any:
