@@ -53,7 +53,10 @@ _INT32 = (-(2**31), 2**31 - 1)
 #: Objects pythonfmu releases once more than it owns after an exception (and the
 #: slave modules' dicts, see :func:`_keep_module_dict`): kept alive for the process.
 _PINNED: list[Any] = []
-_TLS = threading.local()
+#: The latest guarded instance per OS thread (threading.get_ident). Not threading.local: a
+#: host thread that is not Python gets a new Python thread state (and a new threading.local)
+#: for every call, as pythonfmu's PyGILState_Ensure/Release create and drop it.
+_CALLERS: dict[int, Any] = {}
 _CHANNEL: dict[str, bool] = {}
 
 
@@ -95,7 +98,7 @@ def last_caller() -> Any:
     the shim makes an empty ``fmi2SetReal`` on the instance just before, so this is
     the instance being deserialized into.
     """
-    ref = getattr(_TLS, "caller", None)
+    ref = _CALLERS.get(threading.get_ident())
     return None if ref is None else ref()
 
 
@@ -171,7 +174,7 @@ def _entry(method: Callable, call: str, check: Callable | None, fallback: Callab
     @functools.wraps(method)
     def wrapper(self, *args):
         if not isinstance(self, weakref.ProxyTypes):  # a getter calling through the weak proxy
-            _TLS.caller = weakref.ref(self)
+            _CALLERS[threading.get_ident()] = weakref.ref(self)
         try:
             if check is not None:
                 check(self, *args)

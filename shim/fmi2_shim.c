@@ -31,6 +31,7 @@
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <link.h>
 #include <limits.h>
 #include <pthread.h>
 #include <stdarg.h>
@@ -105,8 +106,6 @@ typedef struct {
 
 #define DECLARE(ret, name, args) static ret(*inner_##name) args;
 INNER_FUNCTIONS(DECLARE)
-static void (*inner_finalize)(void); /* pythonfmu's finalizePythonInterpreter */
-static pthread_once_t finalize_once = PTHREAD_ONCE_INIT;
 
 static pthread_once_t load_once = PTHREAD_ONCE_INIT;
 static char load_error[PATH_MAX + 2048]; /* empty: loaded */
@@ -157,25 +156,67 @@ static void load_inner(void)
         return;                                                                                 \
     }
     INNER_FUNCTIONS(RESOLVE)
-    *(void **)&inner_finalize = dlsym(lib, "finalizePythonInterpreter");
     /* stay loaded until exit, whatever the host dlclose's: the exit handler below lives here */
     dlopen(info.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
 }
 
 /* pythonfmu finalizes the interpreter it started from its library destructor, which
    runs after the C++ static destructors of the extension modules (scipy's _uarray)
-   that Python loaded later; Py_FinalizeEx then frees their objects through destroyed
-   statics and corrupts the heap (docs/fmi_hardening.md, "Crash at exit"). An exit
-   handler registered after the first instantiation (after those modules' static
-   constructors) runs before their destructors and finalizes Python while they still
-   exist. A Python host has its own interpreter: pythonfmu's call then does nothing. */
-static void finalize_at_exit(void)
+   that Python loaded later; those destructors release Python objects without the
+   GIL while the interpreter is still alive, and Py_FinalizeEx then corrupts the heap
+   (docs/fmi_hardening.md, "Crash at exit"). Exit handlers run in the reverse order
+   of their registration, before those destructors when registered after the modules
+   were loaded. So a handler is registered again whenever more shared objects are
+   loaded than at its last registration (checked on the FMI calls below); the first
+   one that runs calls finalizePythonInterpreter of every loaded pythonfmu library
+   (of whichever FMU started the interpreter; a no-op in the others and in a Python
+   host, whose interpreter is its own and already finalized). */
+static pthread_mutex_t finalize_lock = PTHREAD_MUTEX_INITIALIZER;
+static size_t objects_at_registration;
+
+static int count_object(struct dl_phdr_info *info, size_t size, void *data)
 {
-    if (inner_finalize != NULL)
-        inner_finalize();
+    (void)info, (void)size;
+    ++*(size_t *)data;
+    return 0;
 }
 
-static void register_finalize(void) { atexit(finalize_at_exit); }
+static int finalize_object(struct dl_phdr_info *info, size_t size, void *data)
+{
+    (void)size, (void)data;
+    if (info->dlpi_name == NULL || info->dlpi_name[0] == '\0')
+        return 0;
+    void *h = dlopen(info->dlpi_name, RTLD_LAZY | RTLD_NOLOAD);
+    if (h == NULL)
+        return 0;
+    void (*fin)(void);
+    *(void **)&fin = dlsym(h, "finalizePythonInterpreter");
+    if (fin != NULL)
+        fin();
+    dlclose(h);
+    return 0;
+}
+
+static void finalize_at_exit(void)
+{
+    static int done;
+    if (done)
+        return;
+    done = 1;
+    dl_iterate_phdr(finalize_object, NULL);
+}
+
+static void register_finalizer_if_new_objects(void)
+{
+    size_t n = 0;
+    dl_iterate_phdr(count_object, &n);
+    pthread_mutex_lock(&finalize_lock);
+    if (n > objects_at_registration) {
+        objects_at_registration = n;
+        atexit(finalize_at_exit);
+    }
+    pthread_mutex_unlock(&finalize_lock);
+}
 
 /* ------------------------------------------------------------------ one instance */
 typedef struct {
@@ -336,7 +377,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
         free(s);
         return NULL;
     }
-    pthread_once(&finalize_once, register_finalize);
+    register_finalizer_if_new_objects();
     return s;
 }
 
@@ -367,6 +408,7 @@ EXPORT void fmi2FreeInstance(fmi2Component c)
     free_categories(s);
     free(s->name);
     free(s);
+    register_finalizer_if_new_objects();
 }
 
 EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
@@ -402,8 +444,26 @@ EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefi
     FORWARD(inner_fmi2SetupExperiment(s->inner, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime));
 }
 EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) { FORWARD(inner_fmi2EnterInitializationMode(s->inner)); }
-EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) { FORWARD(inner_fmi2ExitInitializationMode(s->inner)); }
-EXPORT fmi2Status fmi2Terminate(fmi2Component c) { FORWARD(inner_fmi2Terminate(s->inner)); }
+EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
+    fmi2Status refused;
+    Shim *s = enter(c, &refused);
+    if (s == NULL)
+        return refused;
+    fmi2Status r = finish(s, inner_fmi2ExitInitializationMode(s->inner));
+    register_finalizer_if_new_objects(); /* initialization may import more extension modules */
+    return r;
+}
+EXPORT fmi2Status fmi2Terminate(fmi2Component c)
+{
+    fmi2Status refused;
+    Shim *s = enter(c, &refused);
+    if (s == NULL)
+        return refused;
+    fmi2Status r = finish(s, inner_fmi2Terminate(s->inner));
+    register_finalizer_if_new_objects();
+    return r;
+}
 EXPORT fmi2Status fmi2Reset(fmi2Component c) { FORWARD(inner_fmi2Reset(s->inner)); }
 
 /* nvr > 0 with a NULL array would make pythonfmu read through NULL */
