@@ -5,11 +5,13 @@ in a temporary folder. For each FMU it dlopens the binary from the extracted FMU
 and runs instantiate, setupExperiment, start values (a coarse plant grid),
 initialization, 100 doSteps of 1 ms,
 getReal of every output, terminate and freeInstance, checking every status and
-that the outputs are finite, not all zero and changed by the steps. libpython is
-preloaded with the command the README documents (``LD_PRELOAD=$(python -c ...)``,
-taken from README.md itself and run by bash). The outputs it prints must equal
-those of the same call sequence through fmpy in this process, and without the
-preload loading must fail with the README's ``undefined symbol: _Py_NoneStruct``.
+that the outputs are finite, not all zero and changed by the steps. There is no
+LD_PRELOAD: the FMU's entry library loads libpython itself (docs/fmi_hardening.md).
+The outputs it prints must equal those of the same call sequence through fmpy in
+this process bit for bit. Both FMUs in one host process, each with a refused
+initialization and refused states first, exit with status 0 in 20 of 20 runs.
+The README's ``LD_PRELOAD`` note (for FMUs built without a C compiler) must name an
+existing libpython.
 """
 from __future__ import annotations
 
@@ -85,17 +87,13 @@ def _case(fmu: Path):
             {by_name[n].valueReference: x for n, x in inputs.items()}, outputs)
 
 
-def _run_host(host: Path, env: dict, unzip: str, md, ints: dict, inputs: dict, outputs: list, preload: bool):
+def _run_host(host: Path, env: dict, unzip: str, md, ints: dict, inputs: dict, outputs: list):
     args = [str(host), unzip, md.coSimulation.modelIdentifier, md.guid, repr(STEP), str(STEPS)]
     for vr, x in ints.items():
         args += ["-i", f"{vr}={x}"]
     for vr, x in inputs.items():
         args += ["-u", f"{vr}={x!r}"]
     args += ["-o", *map(str, outputs)]
-    if preload:  # exactly the README's command line, run by bash
-        cmd = "LD_PRELOAD=" + readme_preload_command() + ' "$@"'
-        return subprocess.run(["bash", "-c", cmd, "bash", *args], capture_output=True, text=True, env=env,
-                              timeout=300)
     return subprocess.run(args, capture_output=True, text=True, env=env, timeout=300)
 
 
@@ -132,7 +130,7 @@ def test_readme_expression_names_an_existing_shared_libpython(env):
 
 @pytest.fixture(scope="module")
 def host_runs(project_fmus, host, env):
-    """Per FMU (run on first use): the host without and with the preload, and fmpy's reference outputs."""
+    """Per FMU (run on first use): the host without any preload, and fmpy's reference outputs."""
     cache: dict = {}
 
     def run(name: str) -> dict:
@@ -142,8 +140,7 @@ def host_runs(project_fmus, host, env):
             try:
                 cache[name] = {
                     "outputs": outputs,
-                    "bare": _run_host(host, env, unzip, md, ints, inputs, outputs, preload=False),
-                    "preloaded": _run_host(host, env, unzip, md, ints, inputs, outputs, preload=True),
+                    "bare": _run_host(host, env, unzip, md, ints, inputs, outputs),
                     "reference": _fmpy_reference(unzip, md, ints, inputs, outputs),
                 }
             finally:
@@ -154,14 +151,11 @@ def host_runs(project_fmus, host, env):
 
 
 @pytest.mark.parametrize("name", ["ElasticPlate", "PlateController"])
-def test_c_host_runs_fmu(name, host_runs):
+def test_c_host_runs_fmu_without_preload(name, host_runs):
     r = host_runs(name)
-    bare = r["bare"]
-    assert bare.returncode == 2 and "undefined symbol: _Py_NoneStruct" in bare.stderr, bare.stderr
-
-    proc, outputs = r["preloaded"], r["outputs"]
+    proc, outputs = r["bare"], r["outputs"]
     lines = proc.stdout.splitlines()
-    assert lines and lines[-1].startswith(f"OK {name}: {STEPS} steps"), \
+    assert proc.returncode == 0 and lines and lines[-1].startswith(f"OK {name}: {STEPS} steps"), \
         f"exit {proc.returncode}\n{proc.stdout[-500:]}\n{proc.stderr[-3000:]}"
     final = {int(vr): float(x) for tag, vr, x in (ln.split() for ln in lines[:-1]) if tag == "final"}
     assert list(final) == outputs
@@ -171,20 +165,50 @@ def test_c_host_runs_fmu(name, host_runs):
     np.testing.assert_array_equal(y_host, r["reference"])
 
 
-def test_c_host_exits_cleanly_with_the_plant(host_runs):
-    proc = host_runs("ElasticPlate")["preloaded"]
-    assert proc.stdout.splitlines()[-1].startswith("OK")
-    assert proc.returncode == 0, f"exit status {proc.returncode}"
+#: Runs of each exit-status scenario (the issue's acceptance: 20 of 20 exit 0).
+RUNS = 20
 
 
-@pytest.mark.xfail(strict=True, reason="pythonfmu 0.7 findClass() Py_DECREFs the borrowed reference of "
-                                       "PyModule_GetDict: the slave module's globals lose one reference per "
-                                       "fmi2Instantiate. A C host that embeds Python finalizes it at exit and "
-                                       "then frees that dict too early; with the controller it crashed with "
-                                       "SIGSEGV in Py_FinalizeEx in about 3 of 4 runs here (after every FMI "
-                                       "call had succeeded)")
+def _pair_args(host: Path, unzips: dict[str, str], fmus: dict[str, Path]) -> list[str]:
+    """Both FMUs in one host process, each with a refused initialization (-b) and refused states (-s)."""
+    args = [str(host)]
+    bad = {"ElasticPlate": ("eps", -1.0), "PlateController": ("delta2", 0.0)}
+    for name in ("ElasticPlate", "PlateController"):
+        md, ints, inputs, outputs = _case(fmus[name])
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        if len(args) > 1:
+            args.append("--")
+        args += [unzips[name], name, md.guid, repr(STEP), str(STEPS), "-b", f"{vr[bad[name][0]]}={bad[name][1]!r}",
+                 "-s"]
+        for v, x in ints.items():
+            args += ["-i", f"{v}={x}"]
+        for v, x in inputs.items():
+            args += ["-u", f"{v}={x!r}"]
+        args += ["-o", *map(str, outputs[:20])]
+    return args
+
+
+@pytest.mark.slow  # 20 runs of about 3 s
+def test_both_fmus_with_refusals_exit_cleanly_in_the_c_host(project_fmus, host, env):
+    unzips = {n: extract(str(p)) for n, p in project_fmus.items()}
+    try:
+        args = _pair_args(host, unzips, project_fmus)
+        codes = []
+        for _ in range(RUNS):
+            proc = subprocess.run(args, capture_output=True, text=True, env=env, timeout=300)
+            codes.append(proc.returncode)
+            if proc.returncode == 0:
+                assert proc.stdout.count("refused ") == 8 and proc.stdout.count("\nOK ") == 2, proc.stdout
+    finally:
+        for u in unzips.values():
+            shutil.rmtree(u, ignore_errors=True)
+    assert codes == [0] * RUNS, f"exit statuses {codes}; last stderr:\n{proc.stderr[-3000:]}"
+
+
 @pytest.mark.parametrize("name", ["ElasticPlate", "PlateController"])
 def test_instantiation_keeps_the_slave_module_references(name, project_fmus):
+    """pythonfmu's findClass releases the slave module's dict once per fmi2Instantiate; the guard adds
+    one reference per construction (fmu_plate.fmi_guard), so the count cannot fall below what is owned."""
     fmu = project_fmus[name]
     md = read_model_description(str(fmu))
     unzip = extract(str(fmu))
