@@ -1,12 +1,11 @@
 """Endurance, FMU state and reset of the two FMUs (issue 8).
 
 - 50 cycles of load, instantiate, initialize, 100 steps, getReal, terminate, free
-  in this process, resident memory growth <= 20 MB, every cycle reproducing the
-  first bit for bit. A freed slave holds reference cycles (closures over
-  ``self``), so its memory returns only when Python's cyclic collector runs; the
-  cycles run ``gc.collect()`` after each free (the FMUs share this process's
-  interpreter), and a strict xfail records that without it a freed instance stays
-  alive (``benchmarks/endurance.py`` measures the growth of a plain host).
+  in this process, resident memory growth <= 20 MB without ``gc.collect()``, every
+  cycle reproducing the first bit for bit. The slaves' variable accessors hold the
+  slave weakly (:mod:`fmu_plate.fmi_guard`), so a freed instance is released by
+  reference counting, as a host that is not Python needs (``benchmarks/endurance.py``
+  runs 500 cycles; ``docs/fmi_hardening.md``, "Leak").
 - FMU state: a closed-loop run saved at t = 5 s, run on, restored (as the FMU
   states and as serialized bytes into fresh instances) and re-run gives
   bit-identical outputs.
@@ -55,16 +54,17 @@ def test_fifty_lifecycles_keep_memory_flat(name, project_fmus):
         kw = {"start_values": COARSE_PLANT}
     else:
         kw = {"inputs": bench.smooth_edge_inputs(read_model_description(str(fmu)))}
-    r = bench.lifecycle_cycles(fmu, cycles=50, steps=100, collect=True, **kw)
+    gc.disable()  # what a host that is not Python gets: no cyclic collection at all
+    try:
+        r = bench.lifecycle_cycles(fmu, cycles=50, steps=100, collect=False, **kw)
+    finally:
+        gc.enable()
     assert r["finite"] and r["identical"], r
     assert r["nonzero"] > r["outputs"] // 2
     assert r["growth_mb"] <= MAX_GROWTH_MB, r["rss_mb"]
     assert r["slope_mb_per_cycle"] < MAX_GROWTH_MB / 50, r["rss_mb"]  # no steady leak of 20 MB per 50 cycles
 
 
-@pytest.mark.xfail(strict=True, reason="the slaves' variable getters are closures over self: a freed instance "
-                                       "is a reference cycle that only the cyclic GC reclaims (memory grows "
-                                       "until it runs); fix in the slaves, e.g. gc.collect() at instantiation")
 @pytest.mark.parametrize("name", ["ElasticPlate", "PlateController"])
 def test_freed_instance_is_released_without_cyclic_gc(name, project_fmus):
     fmu = project_fmus[name]
