@@ -245,7 +245,9 @@ class PlateController(Fmi2Slave):
 
     # ------------------------------------------------------------------ FMU state
     def _get_fmu_state(self) -> state_bytes.FmuState:
-        core = self.core.get_state()  # the guard allows this only after initialization
+        if self.core is None:
+            raise HostError("getFMUstate before initialization is not supported")
+        core = self.core.get_state()
         scalars = {"started": bool(core["started"]), "steps": int(core["steps"]), "fresh": bool(self._fresh_inputs),
                    "time": float(self._time)}
         arrays = {"meas": self._meas.copy(), "loads": self._loads.copy(), "core_loads": core["loads"],
@@ -254,6 +256,8 @@ class PlateController(Fmi2Slave):
 
     def _set_fmu_state(self, state: Any) -> None:
         core = self.core
+        if core is None:
+            raise HostError("setFMUstate before initialization is not supported")
         shapes = {"meas": self._meas.shape, "loads": self._loads.shape, "core_loads": core.loads.shape,
                   "buf": core._buf.shape, "U": core._U.shape}
         state = state_bytes.check_state(state, "PlateController", self._settings, shapes,

@@ -253,7 +253,7 @@ def guarded(host_errors: tuple[type[BaseException], ...] = ()) -> Callable[[type
             "exit_initialization_mode": ("fmi2ExitInitializationMode",
                                          lambda s: _require(s, "fmi2ExitInitializationMode", INITIALIZATION),
                                          none, STEP),
-            "terminate": ("fmi2Terminate", lambda s: _require(s, "fmi2Terminate", INITIALIZATION, STEP),
+            "terminate": ("fmi2Terminate", lambda s: _require(s, "fmi2Terminate", STEP),
                           none, TERMINATED),
             "_get_fmu_state": ("fmi2GetFMUstate", lambda s: _require(s, "fmi2GetFMUstate", STEP, TERMINATED),
                                none, None),
