@@ -233,6 +233,14 @@ def guarded(host_errors: tuple[type[BaseException], ...] = ()) -> Callable[[type
     errors = (HostError, ValueError, TypeError, ArithmeticError, LookupError) + tuple(host_errors)
 
     def decorate(cls: type) -> type:
+        # pythonfmu 0.7's findClass executes the slave script again on every fmi2Instantiate
+        # and keeps the classes it defines alive (a leaked list of their MRO): hand back the
+        # class of the first import, so that each instantiation leaks no new class and code
+        # (docs/fmi_hardening.md, "Leak").
+        existing = getattr(sys.modules.get(cls.__module__), cls.__name__, None)
+        if existing is not cls and getattr(existing, "__fmi_guarded__", False):
+            return existing
+        cls.__fmi_guarded__ = True
         init = cls.__init__
 
         @functools.wraps(init)
