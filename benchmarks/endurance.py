@@ -10,9 +10,8 @@ Sections (``--only`` picks some; default all):
     first cycle (which loads numpy, scipy and the kernels into the embedded Python
     once) to the end of the last, the least-squares slope per cycle, and whether
     every cycle reproduced the first one's outputs bit for bit; once as a plain
-    host does it, once with ``gc.collect()`` after each free (see
-    :func:`lifecycle_cycles`: a freed instance is garbage only the cyclic
-    collector reclaims).
+    host does it, once with ``gc.collect()`` after each free (a freed instance is
+    released by reference counting: ``docs/fmi_hardening.md``, "Leak").
 ``long``
     The paper's closed loop (the FMUs' default parameters are the paper's) through
     :class:`cosim.master.CoSimulation` for ``--long-stop`` (200) s at 1 ms, advanced
@@ -136,11 +135,11 @@ def lifecycle_cycles(fmu: str | Path, cycles: int = 50, steps: int = 100, step: 
                      inputs: Mapping[str, float] | None = None, collect: bool = False) -> dict:
     """Instantiate, initialize, step, read, terminate and free ``fmu`` ``cycles`` times.
 
-    The slaves hold reference cycles (their variable getters are closures over
-    ``self``), so a freed instance's memory comes back only when Python's cyclic
-    garbage collector runs. The FMUs run in this process's interpreter (pythonfmu
-    reuses an initialized interpreter), so ``collect=True`` can run
-    ``gc.collect()`` after each free, which a host that is not Python cannot do.
+    The slaves' variable accessors hold the slave weakly, so a freed instance is
+    released by reference counting (``docs/fmi_hardening.md``, "Leak"). The FMUs run
+    in this process's interpreter (pythonfmu reuses an initialized interpreter), so
+    ``collect=True`` can run ``gc.collect()`` after each free, which a host that is
+    not Python cannot do; it shows what is left to the cyclic collector.
 
     Parameters
     ----------
