@@ -307,3 +307,34 @@ def test_both_fmus_with_refusals_exit_cleanly_in_fmpy(project_fmus):
         codes.append(proc.returncode)
         assert proc.returncode != 0 or "DONE" in proc.stdout, proc.stdout
     assert codes == [0] * 20, f"exit statuses {codes}\n{proc.stderr[-3000:]}"
+
+
+# ----------------------------------------------------------------------------- build
+def test_build_without_a_c_compiler_keeps_pythonfmus_binary_and_says_so(tmp_path, capsys, monkeypatch):
+    import json
+    import zipfile
+
+    import build_fmus
+    from fmpy.validation import validate_fmu
+
+    script = tmp_path / "tiny_plant_nocc.py"
+    script.write_text((REPO / "tests" / "fmus" / "tiny_plant.py").read_text()
+                      .replace("class TinyPlant(", "class TinyPlantNoCC("))
+    monkeypatch.setattr(build_fmus, "c_compiler", lambda: None)
+    path, built = build_fmus.build_fmu(script, tmp_path / "nocc", name="TinyPlantNoCC", stations=5, packages=())
+    assert built and validate_fmu(str(path)) == []
+    assert "no C compiler found" in capsys.readouterr().err
+    import pythonfmu
+
+    export = Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64" / "libpythonfmu-export.so"
+    with zipfile.ZipFile(path) as zf:
+        assert json.loads(zf.read("resources/build_info.json"))["entry"]["linux64"] == "pythonfmu"
+        assert zf.read("binaries/linux64/TinyPlantNoCC.so") == export.read_bytes()
+        assert "binaries/linux64/TinyPlantNoCC.pythonfmu.so" not in zf.namelist()
+    monkeypatch.undo()
+    if build_fmus.c_compiler() is not None:  # with one, the entry is the shim and pythonfmu's library beside it
+        path, _ = build_fmus.build_fmu(script, tmp_path / "cc", name="TinyPlantNoCC", stations=5, packages=())
+        assert validate_fmu(str(path)) == []
+        with zipfile.ZipFile(path) as zf:
+            assert json.loads(zf.read("resources/build_info.json"))["entry"]["linux64"] == "shim"
+            assert zf.read("binaries/linux64/TinyPlantNoCC.pythonfmu.so") == export.read_bytes()
