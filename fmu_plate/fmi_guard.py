@@ -95,7 +95,7 @@ def last_caller() -> Any:
     """The slave instance of the latest guarded call on this thread, or None.
 
     pythonfmu calls ``_fmu_state_from_bytes`` on the class, without the instance;
-    the shim makes an empty ``fmi2SetReal`` on the instance just before, so this is
+    the shim makes an empty ``fmi2SetString`` on the instance just before, so this is
     the instance being deserialized into.
     """
     ref = _CALLERS.get(threading.get_ident())

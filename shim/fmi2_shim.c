@@ -22,7 +22,7 @@
  *  5. keeps a registry of the FMU states it handed out: a pointer the host never
  *     got (or already freed) is refused with fmi2Error instead of being used;
  *  6. before the state (de)serialization calls, which pythonfmu makes on the
- *     slave class, makes an empty fmi2SetReal on the instance, so that the slave
+ *     slave class, makes an empty fmi2SetString on the instance, so that the slave
  *     knows whose call it is (fmu_plate.fmi_guard.last_caller).
  *
  * docs/fmi_hardening.md describes the measurements behind this design.
@@ -507,12 +507,17 @@ EXPORT fmi2Status fmi2CancelStep(fmi2Component c)
     return fmi2Error;
 }
 
-/* tell the slave which instance the next class-level (de)serialization call is for */
-static void announce(Shim *s)
+/* Tell the slave which instance the next class-level (de)serialization call is for: an
+   empty fmi2SetString, which slaves without String variables do not override (an empty
+   fmi2SetReal made a slave with its own set_real raise). fmi2OK, or the status of a
+   failure, which ends the caller's call (after fmi2Fatal pythonfmu's objects are gone). */
+static fmi2Status announce(Shim *s)
 {
     fmi2ValueReference vr = 0;
-    fmi2Real v = 0.0;
-    inner_fmi2SetReal(s->inner, &vr, 0, &v);
+    fmi2String v = "";
+    fmi2Status r = finish(s, inner_fmi2SetString(s->inner, &vr, 0, &v));
+    s->worst = fmi2OK;
+    return r;
 }
 
 EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
@@ -579,8 +584,9 @@ EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state
         return refused;
     if (size == NULL || !known_state(s, state))
         return fmi2Error;
-    announce(s);
-    s->worst = fmi2OK;
+    fmi2Status a = announce(s);
+    if (a > fmi2Warning)
+        return a;
     return finish(s, inner_fmi2SerializedFMUstateSize(s->inner, state, size));
 }
 
@@ -594,8 +600,9 @@ EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi
         return fmi2Error;
     /* pythonfmu copies `size` bytes from the state's serialization: make sure it has that many */
     size_t needed = 0;
-    announce(s);
-    s->worst = fmi2OK;
+    fmi2Status a = announce(s);
+    if (a > fmi2Warning)
+        return a;
     fmi2Status r = finish(s, inner_fmi2SerializedFMUstateSize(s->inner, state, &needed));
     if (r > fmi2Warning)
         return r;
@@ -603,7 +610,8 @@ EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi
         shim_log(s, fmi2Error, "fmi2SerializeFMUstate: size differs from fmi2SerializedFMUstateSize");
         return fmi2Error;
     }
-    announce(s);
+    if ((a = announce(s)) > fmi2Warning)
+        return a;
     return finish(s, inner_fmi2SerializeFMUstate(s->inner, state, bytes, size));
 }
 
@@ -620,8 +628,9 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serial
     }
     static const fmi2Byte empty[1] = {0};
     fmi2FMUstate st = NULL;
-    announce(s);
-    s->worst = fmi2OK;
+    fmi2Status a = announce(s);
+    if (a > fmi2Warning)
+        return a;
     fmi2Status r = finish(s, inner_fmi2DeSerializeFMUstate(s->inner, serializedState ? serializedState : empty,
                                                            size, &st));
     if (r > fmi2Warning) {

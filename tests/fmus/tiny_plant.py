@@ -82,8 +82,10 @@ class TinyPlant(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         if current_time >= self.fail_time - 1e-12:
+            # logged as a discard: with the entry library of build_fmus.py the worst status logged
+            # in a call is the call's status (docs/fmi_hardening.md)
             self.log(f"TinyPlant refuses to step at t={current_time:g} (fail_time={self.fail_time:g})",
-                     Fmi2Status.error)
+                     Fmi2Status.discard)
             return False
         if current_time >= self.raise_time - 1e-12:
             raise RuntimeError(f"TinyPlant raised at t={current_time:g}")
