@@ -186,6 +186,11 @@ def _entry(method: Callable, call: str, check: Callable | None, fallback: Callab
             raise
         if after is not None:
             self.__dict__["_fmi_phase"] = after
+        if call.startswith("fmi2Get") and args and not (isinstance(result, list) and len(result) == len(args[0])):
+            # pythonfmu reads exactly nvr items of a list: anything else is read out of bounds
+            _pin(self)
+            raise RuntimeError(f"{call} of {len(args[0])} values returned {type(result).__name__} "
+                               f"of {len(result) if hasattr(result, '__len__') else '?'}")
         return result
 
     return wrapper
