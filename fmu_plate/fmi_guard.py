@@ -40,6 +40,7 @@ import weakref
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
@@ -119,34 +120,58 @@ def _finite(call: str, **values: float | None) -> None:
             raise HostError(f"{call}: {name} = {v!r} must be finite")
 
 
-def _variables(slave: Any, kind: str, vrs: Any) -> list:
+_CODES = {"real": 0, "integer": 1, "boolean": 2, "string": 3}
+_INPUT, _FIXED, _TUNABLE, _NOT_SETTABLE = range(4)
+
+
+def _table(slave: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Per value reference: type code and settability, built once per instance (vectorized checks:
+    a 333-value fmi2SetReal would otherwise cost more in the guard than in the slave)."""
+    table = slave.__dict__.get("_fmi_table")
+    if table is None or len(table[0]) != len(slave.vars):
+        types = np.full(len(slave.vars), -1)
+        settable = np.full(len(slave.vars), _NOT_SETTABLE)
+        for vr, var in slave.vars.items():
+            types[vr] = next((c for k, c in _CODES.items() if isinstance(var, _TYPES[k])), -1)
+            if var.causality == Fmi2Causality.input:
+                settable[vr] = _INPUT
+            elif var.causality == Fmi2Causality.parameter and var.variability != Fmi2Variability.constant:
+                settable[vr] = _FIXED if var.variability == Fmi2Variability.fixed else _TUNABLE
+        table = slave.__dict__["_fmi_table"] = (types, settable)
+    return table
+
+
+def _variables(slave: Any, kind: str, vrs: Any) -> np.ndarray:
     try:
-        refs = [int(v) for v in vrs]
-    except (TypeError, ValueError):
+        v = np.array(vrs, dtype=np.int64).reshape(-1)
+    except (TypeError, ValueError, OverflowError):
         raise HostError(f"value references {vrs!r} are not integers") from None
-    out = []
-    for vr in refs:
-        var = slave.vars.get(vr)
-        if var is None:
-            raise HostError(f"value reference {vr} does not exist (0..{len(slave.vars) - 1})")
-        if not isinstance(var, _TYPES[kind]):
-            raise HostError(f"value reference {vr} ({var.name}) is not of type {kind.capitalize()}")
-        out.append(var)
-    return out
+    types, _ = _table(slave)
+    if v.size == 0:
+        return v
+    out = (v < 0) | (v >= types.size)
+    if out.any():
+        raise HostError(f"value reference {int(v[out][0])} does not exist (0..{types.size - 1})")
+    wrong = types[v] != _CODES[kind]
+    if wrong.any():
+        vr = int(v[wrong][0])
+        raise HostError(f"value reference {vr} ({slave.vars[vr].name}) is not of type {kind.capitalize()}")
+    return v
 
 
 def _check_set(slave: Any, kind: str, vrs: Any, values: Any) -> None:
-    variables = _variables(slave, kind, vrs)
+    v = _variables(slave, kind, vrs)
     values = list(values)
-    if len(values) != len(variables):
-        raise HostError(f"{len(values)} values for {len(variables)} value references")
+    if len(values) != v.size:
+        raise HostError(f"{len(values)} values for {v.size} value references")
+    _, settable = _table(slave)
+    rows = np.flatnonzero(settable[v] != _INPUT)  # inputs are always settable: the common case is free
     limits = getattr(slave, "HOST_LIMITS", {})
-    for var, value in zip(variables, values):
-        if var.causality == Fmi2Causality.input:
-            continue
-        if var.causality != Fmi2Causality.parameter:
+    for i in rows:
+        var, value, how = slave.vars[int(v[i])], values[i], settable[v[i]]
+        if how == _NOT_SETTABLE:
             raise HostError(f"{var.name} ({var.causality.name}) cannot be set")
-        if var.variability == Fmi2Variability.fixed and _phase(slave) not in (INSTANTIATED, INITIALIZATION):
+        if how == _FIXED and _phase(slave) not in (INSTANTIATED, INITIALIZATION):
             raise HostError(f"{var.name} is a fixed parameter: it cannot be set after initialization")
         lo, hi = limits.get(var.name, _INT32 if kind == "integer" else (None, None))
         if kind in ("real", "integer") and ((lo is not None and not value >= lo) or (hi is not None and not value <= hi)):
