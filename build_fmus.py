@@ -49,7 +49,7 @@ import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
 
@@ -370,6 +370,19 @@ def compile_shim(identifier: str, dest: Path, compiler: str) -> Path:
     return out
 
 
+def _choose_entry(options: dict) -> str | None:
+    """Record in ``options`` which entry library the FMU gets; return the C compiler, or None.
+
+    The choice enters the input hash: a build with a compiler differs from one without.
+    """
+    compiler = c_compiler()
+    options["entry"] = {"linux64": "shim" if compiler else "pythonfmu", "win64": "pythonfmu"}
+    if compiler:
+        options["shim_sha256"] = hashlib.sha256(SHIM_SOURCE.read_bytes()).hexdigest()
+        options["libpython"] = libpython_paths()[0]
+    return compiler
+
+
 def _finish(raw_fmu: Path, target: Path, info: dict, shim: Path | None = None) -> None:
     """Copy ``raw_fmu`` to ``target`` with the patched model description, build info and entry library."""
     tmp = target.with_name(f".{target.name}.part")
@@ -457,12 +470,7 @@ def build_fmu(
                          f"rely on (allowed at run time: the standard library, "
                          f"{', '.join(sorted(RUNTIME_MODULES))} and the bundled packages; guard an "
                          f"optional import with try/except ImportError):\n  " + "\n  ".join(foreign))
-    compiler = c_compiler()
-    # what the entry library will be enters the hash: a build with a compiler differs from one without
-    options["entry"] = {"linux64": "shim" if compiler else "pythonfmu", "win64": "pythonfmu"}
-    if compiler:
-        options["shim_sha256"] = hashlib.sha256(SHIM_SOURCE.read_bytes()).hexdigest()
-        options["libpython"] = libpython_paths()[0]
+    compiler = _choose_entry(options)
     digest = input_hash(script, pkg_paths, options)
     if name is not None:
         target = out_dir / f"{name}.fmu"
@@ -499,14 +507,18 @@ def build_fmu(
         }
         shim = compile_shim(identifier, Path(tmp), compiler) if compiler else None
         _finish(built[0], target, info, shim)
-    if not compiler:
+    _report_built(target, config, compiler, quiet)
+    return target, True
+
+
+def _report_built(target: Path, config: Any, compiler: str | None, quiet: bool) -> None:
+    if not compiler:  # said even when quiet: the FMU is not what a host without Python can load
         print(f"NOTE: no C compiler found: {target.name} keeps pythonfmu's binary as its entry library; a host "
               "that is not Python needs libpython in LD_PRELOAD, and refusals are fmi2Fatal "
               "(docs/fmi_hardening.md)", file=sys.stderr)
     if not quiet:
         print(f"built: {target} (stations={config.stations}, field_rows={config.field_rows}, "
               f"entry: {'shim' if compiler else 'pythonfmu'})")
-    return target, True
 
 
 def build(
