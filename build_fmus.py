@@ -375,7 +375,7 @@ def _choose_entry(options: dict) -> str | None:
 
     The choice enters the input hash: a build with a compiler differs from one without.
     """
-    compiler = c_compiler()
+    compiler = c_compiler() if SHIM_SOURCE.is_file() else None  # an install without the source tree
     options["entry"] = {"linux64": "shim" if compiler else "pythonfmu", "win64": "pythonfmu"}
     if compiler:
         options["shim_sha256"] = hashlib.sha256(SHIM_SOURCE.read_bytes()).hexdigest()
