@@ -36,7 +36,7 @@ from pythonfmu.enums import Fmi2Status
 
 from fmu_controller.controller import MEASUREMENTS, ControllerSettings, MeasurementError, PlateControllerCore
 from fmu_plate import state_bytes
-from fmu_plate.fmi_guard import HostError, guarded, refuse_static
+from fmu_plate.fmi_guard import HostError, deserialize_state, guarded, serialize_state
 from fmu_plate.fmu_config import ACTUATED_EDGE_MEASUREMENTS, load_build_config
 from fmu_plate.parameters import PlateParameters
 
@@ -298,18 +298,8 @@ class PlateController(Fmi2Slave):
         self._time = float(sc["time"])
         self._diag_stale = True
 
-    @staticmethod
-    def _fmu_state_to_bytes(state: Any) -> bytes:
-        if not isinstance(state, state_bytes.FmuState):
-            return refuse_static("fmi2SerializeFMUstate", HostError(f"{state!r} is not an FMU state"), b"")
-        return state_bytes.pack(state)
+    _fmu_state_to_bytes = staticmethod(serialize_state)
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes) -> state_bytes.FmuState | None:
-        try:  # plain arrays and JSON: host bytes are parsed, never unpickled
-            state = state_bytes.unpack(data)
-            if state.kind != "PlateController":
-                raise state_bytes.StateBytesError(f"state of {state.kind!r} cannot be restored into PlateController")
-        except state_bytes.StateBytesError as exc:
-            return refuse_static("fmi2DeSerializeFMUstate", exc, None)
-        return state
+        return deserialize_state(data, "PlateController")

@@ -45,7 +45,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
 from fmu_plate import state_bytes
-from fmu_plate.fmi_guard import HostError, guarded, refuse_static
+from fmu_plate.fmi_guard import HostError, deserialize_state, guarded, serialize_state
 from fmu_plate.fmu_config import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS, field_x_grid, load_build_config
 from fmu_plate.initial import IC_FILTER_CUTOFF, SMOOTH_AMPLITUDE, InitialStateSpec
 from fmu_plate.parameters import ParameterError, PlateParameters
@@ -355,18 +355,8 @@ class ElasticPlate(Fmi2Slave):
         self._buf[self._in_vr] = state.arrays["inputs"]
         self._mark_stale()
 
-    @staticmethod
-    def _fmu_state_to_bytes(state: Any) -> bytes:
-        if not isinstance(state, state_bytes.FmuState):
-            return refuse_static("fmi2SerializeFMUstate", HostError(f"{state!r} is not an FMU state"), b"")
-        return state_bytes.pack(state)
+    _fmu_state_to_bytes = staticmethod(serialize_state)
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes) -> state_bytes.FmuState | None:
-        try:  # plain arrays and JSON: host bytes are parsed, never unpickled
-            state = state_bytes.unpack(data)
-            if state.kind != "ElasticPlate":
-                raise state_bytes.StateBytesError(f"state of {state.kind!r} cannot be restored into ElasticPlate")
-        except state_bytes.StateBytesError as exc:
-            return refuse_static("fmi2DeSerializeFMUstate", exc, None)
-        return state
+        return deserialize_state(data, "ElasticPlate")

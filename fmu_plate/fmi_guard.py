@@ -44,6 +44,8 @@ import numpy as np
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
+from fmu_plate import state_bytes
+
 __all__ = ["HostError", "guarded", "last_caller", "refuse_static", "status_channel"]
 
 INSTANTIATED, INITIALIZATION, STEP, TERMINATED = "instantiated", "initialization", "step", "terminated"
@@ -344,3 +346,27 @@ def _check_get(slave: Any, vrs: Any, *, kind: str) -> None:
 
 def _check_set_entry(slave: Any, vrs: Any, values: Any, *, kind: str) -> None:
     _check_set(slave, kind, vrs, values)
+
+
+def serialize_state(state: Any) -> bytes:
+    """``fmi2SerializeFMUstate`` of a slave: the plain-array layout of :mod:`fmu_plate.state_bytes`.
+
+    Anything but a :class:`fmu_plate.state_bytes.FmuState` is refused (:func:`refuse_static`).
+    """
+    if not isinstance(state, state_bytes.FmuState):
+        return refuse_static("fmi2SerializeFMUstate", HostError(f"{state!r} is not an FMU state"), b"")
+    return state_bytes.pack(state)
+
+
+def deserialize_state(data: bytes, kind: str) -> Any:
+    """``fmi2DeSerializeFMUstate`` of the slave ``kind``: host bytes are parsed, never unpickled.
+
+    A damaged blob or a state of another FMU is refused (:func:`refuse_static`, ``None``).
+    """
+    try:
+        state = state_bytes.unpack(data)
+        if state.kind != kind:
+            raise state_bytes.StateBytesError(f"state of {state.kind!r} cannot be restored into {kind}")
+    except state_bytes.StateBytesError as exc:
+        return refuse_static("fmi2DeSerializeFMUstate", exc, None)
+    return state

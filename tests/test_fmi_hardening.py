@@ -21,16 +21,15 @@ import shutil
 import subprocess
 import sys
 import textwrap
-from ctypes import byref
 from pathlib import Path
 
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import FMU2Slave
 
+import fmu_logging
 from fmu_plate import state_bytes as sb
 
 REPO = Path(__file__).resolve().parents[1]
@@ -90,28 +89,14 @@ def test_check_state_names_the_mismatch():
 
 
 # ----------------------------------------------------------------------------- through fmpy
-#: fmpy's native logger proxy calls the last registered Python logger for every instance in
-#: the process: one logger, registered once and kept alive, routes messages by instance name.
-LOG: dict[str, list[tuple[int, str]]] = {}
-_CB = fmi2CallbackFunctions()
-
-
-def _logger(env, instance, status, category, message):
-    LOG.setdefault(instance.decode(), []).append((int(status), message.decode(errors="replace")))
-
-
-_CB.logger = fmi2CallbackLoggerTYPE(_logger)
+# fmpy's logger proxy: one shared logger for the process (tests/fmu_logging.py)
+LOG = fmu_logging.LOG
+_CB = fmu_logging.CALLBACKS
 
 
 @pytest.fixture(scope="module")
 def callbacks():
-    from fmpy import calloc, free
-    from fmpy.logging import addLoggerProxy
-
-    _CB.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    _CB.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(byref(_CB))
-    return _CB
+    return fmu_logging.callbacks()
 
 
 @pytest.fixture(scope="module")
@@ -267,12 +252,7 @@ _FMPY_CHILD = textwrap.dedent("""
     import test_fmi_hardening as T
     unz = {n: (T.read_model_description(p), T.extract(p)) for n, p in zip(("ElasticPlate", "PlateController"),
                                                                          sys.argv[2:4])}
-    cb = T._CB
-    from fmpy import calloc, free
-    from fmpy.logging import addLoggerProxy
-    cb.allocateMemory = T.fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = T.fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(T.byref(cb))
+    cb = T.fmu_logging.callbacks()
     bad = {"ElasticPlate": {"eps": -1.0}, "PlateController": {"delta2": 0.0}}
     for name in ("ElasticPlate", "PlateController"):
         r = T.Run(unz, cb, name, "failed_init_" + name, bad[name], init=False)

@@ -33,14 +33,14 @@ def ctrl(project_fmus):
 class Instance:
     """A PlateController instance through fmpy, with value references by family."""
 
-    def __init__(self, ctrl, name: str, start: dict | None = None):
+    def __init__(self, ctrl, name: str, start: dict | None = None, callbacks=None):
         path, md, unzipped = ctrl
         self.md = md
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.types = {v.name: v.type for v in md.modelVariables}
         self.slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier="PlateController",
                                instanceName=name)
-        self.slave.instantiate(loggingOn=True)
+        self.slave.instantiate(loggingOn=True, callbacks=callbacks)
         self.slave.setupExperiment(startTime=0.0)
         for k, v in (start or {}).items():
             {"Real": self.slave.setReal, "Integer": self.slave.setInteger,
@@ -212,8 +212,10 @@ def test_two_instances_with_different_deltas(ctrl):
 
 
 @pytest.mark.parametrize("name", ["w_t", "act_alpha_t"])
-def test_nan_measurement_fails_the_step_with_a_logged_message(ctrl, name, capfd):
-    fmu = Instance(ctrl, f"nan-{name}", FAST)
+def test_nan_measurement_fails_the_step_with_a_logged_message(ctrl, name):
+    import fmu_logging
+
+    fmu = Instance(ctrl, f"nan-{name}", FAST, callbacks=fmu_logging.callbacks())
     try:
         fmu.set(np.zeros((len(MEASUREMENTS), NS)))
         fmu.loads()
@@ -225,7 +227,8 @@ def test_nan_measurement_fails_the_step_with_a_logged_message(ctrl, name, capfd)
             fmu.slave.doStep(0.0, 1e-3)
         msg = str(err.value)
         assert "fmi2Discard" in msg or "fmi2Error" in msg or "status" in msg.lower()
-        assert f"{name}[5] = nan is not finite" in capfd.readouterr().out      # fmpy prints the FMU's log
+        logged = " | ".join(m for _, m in fmu_logging.LOG.get(f"nan-{name}", []))
+        assert f"{name}[5] = nan is not finite" in logged, logged
         # the state did not change: after a rollback-free retry with good data it matches a fresh run
         fmu.set(np.zeros((len(MEASUREMENTS), NS)))
         fmu.slave.setFMUstate(before)
