@@ -99,6 +99,12 @@ class ControllerSettings:
         by this fraction of a sample from the last two samples (0.5: to the middle
         of the hold interval, ``docs/collocated.md`` section 5; 0: held). In [0, 1];
         the paper's design ignores it.
+    load_ramp : float
+        Collocated design: soft start [s]. The loads are multiplied by
+        ``(1 - cos(pi t/T))/2`` for ``t < T`` after the first sample (and the observers
+        are told the loads actually applied): a load step at t = 0 excites the plate's
+        grid-scale modes, which no boundary law removes (``docs/collocated.md``,
+        section 7). 0 switches it off; the paper's design ignores it.
     """
 
     params: PlateParameters = field(default_factory=PlateParameters)
@@ -112,6 +118,7 @@ class ControllerSettings:
     kernel_dx: float = 0.01
     collocated: bool = True
     x1_extrapolation: float = 0.5
+    load_ramp: float = 0.5
 
     def __post_init__(self) -> None:
         if not isinstance(self.params, PlateParameters):
@@ -137,6 +144,10 @@ class ControllerSettings:
         if isinstance(c, bool) or not (isinstance(c, numbers.Real) and 0.0 <= c <= 1.0):
             raise ParameterError(f"x1_extrapolation = {c!r} must be a number in [0, 1] (a fraction of a sample)")
         object.__setattr__(self, "x1_extrapolation", float(c))
+        r = self.load_ramp
+        if isinstance(r, bool) or not (isinstance(r, numbers.Real) and 0.0 <= r <= 60.0):
+            raise ParameterError(f"load_ramp = {r!r} must be a time in [0, 60] s (0: no soft start)")
+        object.__setattr__(self, "load_ramp", float(r))
 
 
 class PlateControllerCore:
@@ -174,6 +185,7 @@ class PlateControllerCore:
             law = StateFeedbackLaw(feedback_gains(p, n, sf, dx=s.kernel_dx, cache_dir=cache_dir), ob.x)
             self.modes.append(OutputFeedback.from_law(ob, law, s.x1_extrapolation if s.collocated else 0.0))
         self.x_field = np.linspace(0.0, 1.0, s.field_rows)
+        self._ramp_time = s.load_ramp if s.collocated else 0.0
         self._build_maps()
         self.reset()
 
@@ -312,6 +324,7 @@ class PlateControllerCore:
         if self.settings.control_enabled:
             for k, md in enumerate(self.modes):
                 self._U[k] = md.Gs @ self._buf[k, :n] + md.Gy @ y[k]
+            self._U *= self.ramp(0)
         self.started = True
         self.loads = self._synthesize(self._U)
         return self.loads.copy()
@@ -335,6 +348,9 @@ class PlateControllerCore:
                 out = md.step_matrix @ buf[k]
                 buf[k, :n] = out[:n]
                 self._U[k] = out[n:]
+            g = self.ramp(self.steps + 1)
+            if g != 1.0:        # the soft start: the observers see the loads actually applied
+                self._U *= g
         else:
             for k, md in enumerate(self.modes):
                 buf[k, :n] = md.observer.step_matrix @ buf[k]
@@ -342,6 +358,12 @@ class PlateControllerCore:
         self.steps += 1
         self.loads = self._synthesize(self._U)
         return self.loads.copy()
+
+    def ramp(self, steps: int) -> float:
+        """Gain of the soft start on the loads ``steps`` samples after the first (``load_ramp``)."""
+        T = self._ramp_time
+        t = steps * self.dt
+        return 1.0 if t >= T else 0.5 * (1.0 - math.cos(math.pi * t / T))
 
     # ------------------------------------------------------------------ diagnostics
     def modal_fields(self):

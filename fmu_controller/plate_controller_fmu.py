@@ -104,6 +104,7 @@ class PlateController(Fmi2Slave):
         self.control_enabled = defaults.control_enabled
         self.collocated = defaults.collocated
         self.x1_extrapolation = defaults.x1_extrapolation
+        self.load_ramp = defaults.load_ramp
         self.observer_nx = defaults.observer_nx
         self.kernel_dx = defaults.kernel_dx
         self.core: PlateControllerCore | None = None
@@ -140,6 +141,11 @@ class PlateController(Fmi2Slave):
                                     "a communication step from the last two samples, in [0, 1]; 0.5 centres them on "
                                     "the hold interval (the held load then cancels the reflection on average over "
                                     "the step), 0 holds the sample; ignored when collocated = false [-]", **par))
+        self.register_variable(Real("load_ramp", description="collocated design: soft start; the loads are "
+                                    "multiplied by (1 - cos(pi t/T))/2 for the first T = load_ramp seconds after the "
+                                    "first sample (a load step excites grid-scale plate modes that no boundary law "
+                                    "removes); 0 switches it off; in [0, 60]; ignored when collocated = false [s]",
+                                    **par))
         self.register_variable(Integer("observer_nx", description="cells of each mode's observer grid on "
                                        "(0,1); finer is more accurate and slower [-]", **par))
         self.register_variable(Real("kernel_dx", description="grid step of the backstepping kernels "
@@ -233,7 +239,8 @@ class PlateController(Fmi2Slave):
             params=params, N=self.N, delta=(self.delta1, self.delta2, self.delta3),
             l=(self.l1, self.l2, self.l3), control_enabled=bool(self.control_enabled), stations=NS,
             field_rows=NXF, observer_nx=self.observer_nx, kernel_dx=self.kernel_dx,
-            collocated=bool(self.collocated), x1_extrapolation=self.x1_extrapolation)
+            collocated=bool(self.collocated), x1_extrapolation=self.x1_extrapolation,
+            load_ramp=self.load_ramp)
 
     def exit_initialization_mode(self) -> None:
         # Invalid parameters are refused with a message that names them (fmi2Error to the host).

@@ -101,6 +101,9 @@ def test_fast_step_equals_the_per_mode_output_feedback(core):
         y = core.modal_measurements(m, held)
         U = np.array([(ref.initialize if k == 0 else ref.step)(*np.split(y[n], [3, 6, 9])[:2 + 2 * s.collocated])
                       for n, ref in enumerate(refs)])
+        U *= core.ramp(k)               # the soft start; the observers are told the applied loads
+        for ref, u in zip(refs, U):
+            ref.observer._buf[ref.observer.n_state + 2 * ref.observer.n_meas:] = u
         np.testing.assert_allclose(loads[k], core._synthesize(U), rtol=1e-12, atol=1e-15)
         held = U
     assert np.max(np.abs(loads[-1])) > 0
@@ -164,6 +167,7 @@ def test_disabled_control_estimates_but_outputs_zero():
     (dict(collocated=1), "collocated = 1 must be a bool"),
     (dict(x1_extrapolation=1.5), "x1_extrapolation = 1.5 must be a number in"),
     (dict(x1_extrapolation=float("nan")), "x1_extrapolation"),
+    (dict(load_ramp=-1.0), "load_ramp = -1.0 must be a time"),
     (dict(kernel_dx=0.5), "kernel_dx"),
 ])
 def test_bad_settings_are_refused(kwargs, match):
@@ -193,3 +197,16 @@ def test_paper_design_reproduces_the_pinned_outputs():
     np.testing.assert_array_equal(core.estimated_fields(), ref["fields"])
     assert core.estimated_energy() == float(ref["energy_hat"])
     assert np.abs(loads).max() > 1e-2          # not a comparison of zeros
+
+
+def test_soft_start_ramps_the_loads_and_ends():
+    """load_ramp = T: the first loads are zero, they rise like (1 - cos(pi t/T))/2, and after T the gain is 1."""
+    c = PlateControllerCore(ControllerSettings(**FAST, load_ramp=0.005), dt=1e-3)
+    assert c.ramp(0) == 0.0 and c.ramp(5) == 1.0 and c.ramp(50) == 1.0
+    np.testing.assert_allclose([c.ramp(k) for k in range(1, 5)], 0.5 * (1 - np.cos(np.pi * np.arange(1, 5) / 5)),
+                               rtol=1e-15, atol=0)
+    _, m = _station_values(c, np.random.default_rng(9))
+    assert np.all(c.start(m * 1e-2) == 0.0)
+    assert np.abs(c.step(m * 1e-2)).max() > 0.0
+    paper = PlateControllerCore(ControllerSettings(**FAST, collocated=False, load_ramp=0.005), dt=1e-3)
+    assert paper.ramp(0) == 1.0                        # the paper's design ignores it
