@@ -38,11 +38,11 @@ def test_collocated_loop_on_the_undamped_plate_falls_by_1e4(robust):
     E = robust["energy"]
     assert robust.time[-1] == pytest.approx(10.0, abs=1e-9)
     assert np.all(np.isfinite(E))
-    assert E[-1] <= 1e-4 * E[0], f"E(10)/E(0) = {E[-1] / E[0]:.3g}"          # measured 3.9e-6
+    assert E[-1] <= 1e-4 * E[0], f"E(10)/E(0) = {E[-1] / E[0]:.3g}"          # measured 9.7e-7
 
 
 def test_collocated_loop_decays_at_twice_delta(robust):
-    """The energy rate on [3.5 sqrt(eps), 8] is 2 delta within 15 % (measured 1.98)."""
+    """The energy rate on [3.5 sqrt(eps), 8] is 2 delta within 15 % (measured 2.01)."""
     fit = fit_decay_rate(robust.time, robust["energy"], t_start=T_FIT, t_end=8.0)
     assert fit.efolds > 3.0
     assert fit.rate == pytest.approx(2.0, rel=0.15), fit
@@ -50,7 +50,7 @@ def test_collocated_loop_decays_at_twice_delta(robust):
 
 @pytest.mark.slow
 def test_collocated_loop_with_jacobi_ordering_converges(project_fmus):
-    """One step of delay: it still converges, at >= 60 % of the designed rate (measured 1.99)."""
+    """One step of delay: it still converges, at >= 60 % of the designed rate (measured 2.03)."""
     res = run_loop(project_fmus, **ROBUST, stop=10.0, record_every=20, plant={"ic_smooth": True},
                    ordering="jacobi", record=["energy"])
     E = res["energy"]
@@ -59,11 +59,22 @@ def test_collocated_loop_with_jacobi_ordering_converges(project_fmus):
 
 
 @pytest.mark.slow
+def test_collocated_loop_assigns_delta_2_with_a_finer_observer(project_fmus):
+    """delta = 2, observer_nx = 100: energy rate >= 3 (measured 4.10; the soft start keeps the
+    load step at t = 0 from leaving a floor in grid-scale modes, docs/collocated.md section 7)."""
+    res = run_loop(project_fmus, delta=(2.0, 2.0, 2.0), l=(20.0, 20.0, 20.0), stop=10.0, record_every=20,
+                   plant={"ic_smooth": True}, controller={"observer_nx": 100}, record=["energy"])
+    E = res["energy"]
+    assert E[-1] <= 1e-4 * E[0], f"E(10)/E(0) = {E[-1] / E[0]:.3g}"          # measured 4.3e-9
+    assert fit_decay_rate(res.time, E, t_start=T_FIT, t_end=8.0).rate >= 3.0
+
+
+@pytest.mark.slow
 def test_collocated_loop_from_the_papers_initial_state(project_fmus):
     """The paper's incompatible initial state: E(10)/E(0) <= 1e-3 (a floor in grid-scale modes remains)."""
     res = run_loop(project_fmus, **ROBUST, stop=10.0, record_every=50)
     E = res["energy"]
-    assert E[-1] <= 1e-3 * E[0], f"E(10)/E(0) = {E[-1] / E[0]:.3g}"          # measured 3.5e-4
+    assert E[-1] <= 1e-3 * E[0], f"E(10)/E(0) = {E[-1] / E[0]:.3g}"          # measured 2.7e-4
 
 
 @pytest.mark.slow
