@@ -266,22 +266,18 @@ def test_collocated_observer_needs_the_x1_measurements(cache):
         _observer(1, cache).measurement(np.ones(3), np.ones(3), np.ones(3), 0.0)
 
 
-def _abscissa(of, plant_nx):
-    return float(np.linalg.eigvals(of.closed_loop(_plant(of.observer.n, nx=plant_nx))).real.max())
-
-
 @pytest.mark.parametrize("n", [1, 3])
 @pytest.mark.parametrize("delta", [0.5, 1.0])
-def test_collocated_assigns_the_rate_on_finer_plants(n, delta, cache, gains_cache):
+def test_collocated_assigns_the_rate_on_finer_plants(n, delta, cache):
     """Continuous closed loop, plants 2x and 4x finer than the 50-cell observer: abscissa <= -0.95 delta.
 
     The paper's design is unstable on the 4x plant (+0.013, docs/observer.md section 7).
     """
-    obs = ModalObserver(P, n, ObserverDesign(l=(20.0,) * 3, **COLLOCATED), nx=NX, cache_dir=cache)
-    g = feedback_gains(P, n, StateFeedbackDesign((delta,) * 3), dx=0.01, cache_dir=gains_cache)
-    of = OutputFeedback.from_law(obs, StateFeedbackLaw(g, obs.x))
+    from verification.spectra import SpectrumCase, closed_loop_abscissa
+
     for plant_nx in (2 * NX, 4 * NX):
-        assert _abscissa(of, plant_nx) <= -0.95 * delta          # measured -delta to 4 digits
+        absc, _ = closed_loop_abscissa(SpectrumCase("collocated", n, delta, NX, plant_nx), P, cache)
+        assert absc <= -0.95 * delta          # measured -delta to 4 digits
 
 
 def test_collocated_control_uses_measured_pointwise_terms(cache, gains_cache):
