@@ -33,11 +33,13 @@ _INIT_CHILD = """
 import sys, time
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
-path = sys.argv[1]
+path, observer_nx = sys.argv[1], int(sys.argv[2])
 md = read_model_description(path)
+vr = {v.name: v.valueReference for v in md.modelVariables}
 s = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier="PlateController", instanceName="b")
 s.instantiate()
 s.setupExperiment(startTime=0.0)
+s.setInteger([vr["observer_nx"]], [observer_nx])
 s.enterInitializationMode()
 t = time.perf_counter()
 s.exitInitializationMode()
@@ -46,9 +48,10 @@ s.terminate(); s.freeInstance()
 """
 
 
-def init_time(fmu: Path, cache: Path) -> float:
+def init_time(fmu: Path, cache: Path, observer_nx: int = 50) -> float:
+    """Seconds of ``fmi2ExitInitializationMode`` in a child process with the kernel cache ``cache``."""
     env = dict(os.environ, FMU_CONTROLLER_CACHE=str(cache))
-    out = subprocess.run([sys.executable, "-c", _INIT_CHILD, str(fmu)], env=env, capture_output=True,
+    out = subprocess.run([sys.executable, "-c", _INIT_CHILD, str(fmu), str(observer_nx)], env=env, capture_output=True,
                          text=True, timeout=900, check=True).stdout
     return float(out.split("INIT")[1].split()[0])
 

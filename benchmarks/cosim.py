@@ -1,21 +1,35 @@
-"""Benchmark of the paper's closed loop through both FMUs (issue 6).
+"""Speed of the closed loop through both FMUs, against the same numerics in process.
 
-The paper's 10 s closed loop (delta = 5, observer gains 5) at a 1 ms communication
-step, run (1) through ``ElasticPlate.fmu`` and ``PlateController.fmu`` with the fmpy
-master, and (2) with the same numerics in process (:func:`cosim.inprocess.run_inprocess`),
-in the same run, alternating, ``--repeat`` times. Both record the energy every 100
-steps. Prints wall times (medians), the real-time factor (simulated / wall time) and
-the overhead ratio FMI / in-process.
+The paper's 10 s closed loop with the controller's default settings, at a 1 ms
+communication step, run
+
+1. through ``ElasticPlate.fmu`` and ``PlateController.fmu`` with the fmpy master
+   (:func:`cosim.master.run_cosimulation`), and
+2. with the same numerics in process (:func:`cosim.inprocess.run_inprocess`),
+
+alternating in the same run, ``--repeat`` times; both record the plant's energy
+every 1000 steps (a reconstruction of the whole field, milliseconds each). Times
+are the stepping loops' (initialization apart) and medians. Then, from fmpy with the master's preallocated
+buffers, the exchange cost of each FMU per step (median over ``--steps``):
+
+* plant: ``fmi2SetReal`` of U1..U3, ``fmi2DoStep``, ``fmi2GetReal`` of the outputs
+  the controller reads;
+* controller: ``fmi2SetReal`` of all its inputs, ``fmi2DoStep``, ``fmi2GetReal`` of
+  U1..U3;
+
+and the controller's initialization with an empty kernel cache, in a child process.
 
 Usage::
 
-    python benchmarks/cosim.py [--json] [--stop 10] [--repeat 3]
+    python benchmarks/cosim.py [--json] [--observer-nx 50] [--stop 10] [--repeat 3] [--steps 3000]
 """
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -26,45 +40,131 @@ sys.path.insert(0, str(REPO))
 
 from cosim.inprocess import run_inprocess  # noqa: E402
 from cosim.master import run_cosimulation  # noqa: E402
-from fmu_controller.controller import ControllerSettings  # noqa: E402
+from fmu_controller.controller import MEASUREMENTS, ControllerSettings  # noqa: E402
+
+__all__ = ["closed_loop_times", "exchange_us", "main"]
+
+TARGETS = {"rtf": ">= 5 (>= 3 at observer_nx = 100)", "overhead": "<= 1.15",
+           "final_energy_rel": "<= 1e-9", "plant_exchange_us": "<= 120",
+           "controller_exchange_us": "<= 80 (observer_nx = 50)", "controller_init_cold_s": "<= 3"}
+
+
+def closed_loop_times(fmus: dict, observer_nx: int, stop: float, repeat: int) -> dict:
+    """Stepping wall times (medians of ``repeat``) of the closed loop through the FMUs and in process.
+
+    ``fmi_s`` is the master's stepping time (``info["wall_time_s"]``, every FMI call of
+    every step and the recording), ``inprocess_s`` the in-process loop (``info["loop_s"]``);
+    the initializations (both FMUs build their models) are reported apart, as ``init_*_s``.
+    ``overhead`` is the median of the per-run ratios.
+    """
+    fmi, inproc, init_fmi, init_in, energies = [], [], [], [], []
+    for _ in range(repeat):
+        res = run_cosimulation(fmus["ElasticPlate"], fmus["PlateController"], stop=stop, step=1e-3,
+                               record=["energy"], record_every=1000, progress=False,
+                               controller_start_values={"observer_nx": observer_nx})
+        fmi.append(res.info["wall_time_s"])
+        init_fmi.append(res.info["init_time_s"])
+        ref = run_inprocess(settings=ControllerSettings(observer_nx=observer_nx), stop=stop, step=1e-3,
+                            record_every=1000)
+        inproc.append(ref.info["loop_s"])
+        init_in.append(ref.info["init_s"])
+        energies.append((float(res["energy"][-1]), float(ref.energy[-1])))
+    fmi_s, inproc_s = float(np.median(fmi)), float(np.median(inproc))
+    return {"fmi_s": fmi_s, "inprocess_s": inproc_s, "rtf": stop / fmi_s,
+            "overhead": float(np.median(np.array(fmi) / np.array(inproc))),
+            "final_energy_fmi": energies[-1][0], "final_energy_inprocess": energies[-1][1],
+            "init_fmi_s": float(np.median(init_fmi)), "init_inprocess_s": float(np.median(init_in))}
+
+
+def _slave(path: Path, name: str):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(path))
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier=name, instanceName="bench")
+    return s, {v.name: v.valueReference for v in md.modelVariables}
+
+
+def _buffers(vrs: list[int]) -> tuple:
+    vr = (ctypes.c_uint * len(vrs))(*vrs)
+    buf = (ctypes.c_double * len(vrs))()
+    return vr, buf, np.frombuffer(buf, dtype=np.float64)
+
+
+def exchange_us(fmus: dict, observer_nx: int, steps: int) -> dict:
+    """Median per-step exchange cost of each FMU, from fmpy with preallocated buffers (us)."""
+    ns = ControllerSettings().stations
+    names_in = [f"{m}[{j + 1}]" for m in MEASUREMENTS for j in range(ns)]
+    names_u = [f"U{c}[{j + 1}]" for c in (1, 2, 3) for j in range(ns)]
+    rng = np.random.default_rng(0)
+    out = {}
+    for label, ins, outs, params in (("plant", names_u, names_in, {}),
+                                     ("controller", names_in, names_u, {"observer_nx": observer_nx})):
+        s, vr = _slave(fmus["ElasticPlate" if label == "plant" else "PlateController"],
+                       "ElasticPlate" if label == "plant" else "PlateController")
+        s.instantiate()
+        s.setupExperiment(startTime=0.0)
+        for name, value in params.items():
+            s.setInteger([vr[name]], [value])
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        vin, bin_, nin = _buffers([vr[n] for n in ins])
+        vout, bout, _ = _buffers([vr[n] for n in outs])
+        samples = rng.normal(scale=1e-3, size=(16, len(ins)))
+        times = []
+        t = 0.0
+        for k in range(steps):
+            nin[:] = samples[k % 16]
+            a = time.perf_counter()
+            s.fmi2SetReal(s.component, vin, len(ins), bin_)
+            s.fmi2DoStep(s.component, t, 1e-3, 1)
+            s.fmi2GetReal(s.component, vout, len(outs), bout)
+            times.append(time.perf_counter() - a)
+            t += 1e-3
+        s.terminate()
+        s.freeInstance()
+        out[f"{label}_exchange_us"] = float(np.median(times) * 1e6)
+    return out
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--observer-nx", type=int, default=ControllerSettings().observer_nx)
     ap.add_argument("--stop", type=float, default=10.0)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=3000, help="steps of each exchange measurement")
+    ap.add_argument("--no-init", action="store_true", help="skip the cold initialization (a child process)")
     a = ap.parse_args(argv)
     import build_fmus
 
     fmus = build_fmus.build(quiet=True)
-    fmi, inproc, energies = [], [], []
-    for _ in range(a.repeat):
-        t = time.perf_counter()
-        res = run_cosimulation(fmus["ElasticPlate"], fmus["PlateController"], stop=a.stop, step=1e-3,
-                               record=["energy"], record_every=100, progress=False)
-        fmi.append(time.perf_counter() - t)
-        t = time.perf_counter()
-        ref = run_inprocess(settings=ControllerSettings(), stop=a.stop, step=1e-3, record_every=100)
-        inproc.append(time.perf_counter() - t)
-        energies.append((float(res["energy"][-1]), float(ref.energy[-1])))
-    out = {
-        "stop_s": a.stop, "step_s": 1e-3, "repeat": a.repeat,
-        "fmi_wall_s_median": float(np.median(fmi)), "inprocess_wall_s_median": float(np.median(inproc)),
-        "real_time_factor": a.stop / float(np.median(fmi)),
-        "overhead_ratio": float(np.median(np.array(fmi) / np.array(inproc))),
-        "final_energy_fmi_vs_inprocess": energies[-1],
-        "targets": {"real_time_factor": ">= 2", "overhead_ratio": "<= 1.3"},
-    }
+    res = {"stop": a.stop, "step": 1e-3, "observer_nx": a.observer_nx,
+           **closed_loop_times(fmus, a.observer_nx, a.stop, a.repeat),
+           **exchange_us(fmus, a.observer_nx, a.steps)}
+    if not a.no_init:
+        sys.path.insert(0, str(REPO / "benchmarks"))
+        from controller import init_time
+
+        with tempfile.TemporaryDirectory() as cache:
+            res["controller_init_cold_s"] = init_time(fmus["PlateController"], Path(cache), a.observer_nx)
     if a.json:
-        print(json.dumps(out, indent=1))
-    else:
-        print(f"paper closed loop, {a.stop:g} s at 1 ms, median of {a.repeat}   measured    target")
-        print(f"  through both FMUs (fmpy master)     {out['fmi_wall_s_median']:8.2f} s")
-        print(f"  same numerics in process            {out['inprocess_wall_s_median']:8.2f} s")
-        print(f"  real-time factor                    {out['real_time_factor']:8.2f}     >= 2")
-        print(f"  overhead ratio FMI / in-process     {out['overhead_ratio']:8.2f}     <= 1.3")
-        print(f"  final energy FMI, in-process        {energies[-1][0]:.4e}, {energies[-1][1]:.4e}")
+        print(json.dumps(res))
+        return 0
+    rel = abs(res["final_energy_fmi"] - res["final_energy_inprocess"]) / abs(res["final_energy_inprocess"])
+    print(f"closed loop, {a.stop:g} s at 1 ms, observer_nx = {a.observer_nx}, median of {a.repeat}")
+    rows = [("through both FMUs", f"{res['fmi_s']:.3f} s", ""),
+            ("same numerics in process", f"{res['inprocess_s']:.3f} s", ""),
+            ("real-time factor", f"{res['rtf']:.2f}", TARGETS["rtf"]),
+            ("FMI / in-process", f"{res['overhead']:.3f}", TARGETS["overhead"]),
+            ("final energy, relative difference", f"{rel:.1e}", TARGETS["final_energy_rel"]),
+            ("plant exchange", f"{res['plant_exchange_us']:.1f} us", TARGETS["plant_exchange_us"]),
+            ("controller exchange", f"{res['controller_exchange_us']:.1f} us", TARGETS["controller_exchange_us"])]
+    if "controller_init_cold_s" in res:
+        rows.append(("controller init, empty cache", f"{res['controller_init_cold_s']:.2f} s",
+                     TARGETS["controller_init_cold_s"]))
+    for name, value, target in rows:
+        print(f"  {name:36s} {value:>12s}   {target}")
     return 0
 
 

@@ -97,13 +97,13 @@ def run_inprocess(
             E.append(plant.energy(state))
             Eh.append(core.estimated_energy())
 
-    y = np.vstack(plant.edge_output_arrays(state))
+    y = plant.edge_measurements(state)
     u = core.start(y)
     record(0, y, u)
     t_loop = _time.perf_counter()
     for k in range(1, n_steps + 1):
         state = plant.step(state, step, u[0], u[1], u[2])
-        y = np.vstack(plant.edge_output_arrays(state))
+        y = plant.edge_measurements(state)
         u = core.step(y)
         if k % record_every == 0:
             record(k, y, u)

@@ -50,6 +50,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
@@ -651,11 +652,10 @@ class CoSimulation:
         """A function ``pull(full)`` that gets the FMU's connected outputs (and, if ``full``,
         the recorded ones) into its buffers: one call per exchanged type."""
         g, slave = self._get[f.label], f.slave
-        comp, get_real, vr, buf = slave.component, slave.fmi2GetReal, g["vr"], g["buf"]
+        comp, get_real, vr, buf = slave.component, _raw(slave, "fmi2GetReal"), g["vr"], g["buf"]
         n_conn, n_full = g["n_conn"], g["n_full"]
-        others = [(getter, g[kind][0], g[kind][1], g[kind][2])
-                  for kind, getter in (("Integer", slave.fmi2GetInteger),
-                                       ("Boolean", slave.fmi2GetBoolean)) if g[kind][2]]
+        others = [(_raw(slave, name), g[kind][0], g[kind][1], g[kind][2])
+                  for kind, name in (("Integer", "fmi2GetInteger"), ("Boolean", "fmi2GetBoolean")) if g[kind][2]]
 
         def pull(full: bool) -> None:
             n = n_full if full else n_conn
@@ -669,11 +669,10 @@ class CoSimulation:
     def _pusher(self, f: _Fmu) -> Callable[[], None]:
         """A function ``push()`` that sets the FMU's inputs from the other FMU's buffers."""
         src, dst, slave = self._get[self._other[f.label].label], self._set[f.label], f.slave
-        comp, set_real, vr, buf, n = slave.component, slave.fmi2SetReal, dst["Real"], src["buf"], \
+        comp, set_real, vr, buf, n = slave.component, _raw(slave, "fmi2SetReal"), dst["Real"], src["buf"], \
             src["n_conn"]
-        others = [(setter, dst[kind], src[kind][1], src[kind][2])
-                  for kind, setter in (("Integer", slave.fmi2SetInteger),
-                                       ("Boolean", slave.fmi2SetBoolean)) if src[kind][2]]
+        others = [(_raw(slave, name), dst[kind], src[kind][1], src[kind][2])
+                  for kind, name in (("Integer", "fmi2SetInteger"), ("Boolean", "fmi2SetBoolean")) if src[kind][2]]
 
         def push() -> None:
             if n:
@@ -788,7 +787,7 @@ class CoSimulation:
         if not 0 <= k_end <= self.n_steps:
             raise ValueError(f"until = {until!r} is outside [{self.start}, {self.stop}]")
         plant, ctrl = self.plant, self.controller
-        p_step, c_step = plant.slave.fmi2DoStep, ctrl.slave.fmi2DoStep
+        p_step, c_step = _raw(plant.slave, "fmi2DoStep"), _raw(ctrl.slave, "fmi2DoStep")
         pc, cc = plant.slave.component, ctrl.slave.component
         p_pull, c_pull = self._puller(plant), self._puller(ctrl)
         p_push, c_push = self._pusher(plant), self._pusher(ctrl)
@@ -996,6 +995,23 @@ class CoSimulation:
                 fmu_states={f.label: z[f"fmu_{f.label}"].tobytes() for f in self._fmus},
                 buffers={f.label: {kind: z[f"buf_{f.label}_{kind}"] for kind in _TYPES}
                          for f in self._fmus})
+
+
+def _raw(slave: Any, name: str) -> Callable[..., None]:
+    """The FMI function ``name`` of an fmpy slave without fmpy's Python wrapper around it
+    (argument logging; a few microseconds a call, six calls a step): a status above
+    ``fmi2Warning`` raises ``FMICallException`` as fmpy does. With an fmpy call logger
+    set, fmpy's own wrapper is used, so that the calls are still logged."""
+    if slave.fmiCallLogger is not None:
+        return getattr(slave, name)
+    fn = getattr(slave.dll, name)
+
+    def call(*args: Any) -> None:
+        status = fn(*args)
+        if status > 1:
+            raise FMICallException(function=name, status=status)
+
+    return call
 
 
 class _Progress:

@@ -41,6 +41,7 @@ from .observer import MeasurementError, ModalObserver
 from .observer_kernels import ObserverDesign
 from .output_feedback import OutputFeedback
 from .projection import StationTransform
+from .realization import make_step
 from .state_feedback import StateFeedbackLaw
 
 __all__ = ["ControllerSettings", "PlateControllerCore", "MEASUREMENTS", "MeasurementError", "plate_energy"]
@@ -105,6 +106,10 @@ class ControllerSettings:
         are told the loads actually applied): a load step at t = 0 excites the plate's
         grid-scale modes, which no boundary law removes (``docs/collocated.md``,
         section 7). 0 switches it off; the paper's design ignores it.
+    step_realization : {"schur", "dense"}
+        How each sample step is computed: in the real Schur basis of the observers'
+        propagators (default: a triangular product, half the memory traffic,
+        ``docs/speed.md``) or by the dense propagators (the reference); equal to rounding.
     """
 
     params: PlateParameters = field(default_factory=PlateParameters)
@@ -119,6 +124,7 @@ class ControllerSettings:
     collocated: bool = True
     x1_extrapolation: float = 0.5
     load_ramp: float = 0.5
+    step_realization: str = "schur"
 
     def __post_init__(self) -> None:
         if not isinstance(self.params, PlateParameters):
@@ -148,6 +154,8 @@ class ControllerSettings:
         if isinstance(r, bool) or not (isinstance(r, numbers.Real) and 0.0 <= r <= 60.0):
             raise ParameterError(f"load_ramp = {r!r} must be a time in [0, 60] s (0: no soft start)")
         object.__setattr__(self, "load_ramp", float(r))
+        if self.step_realization not in ("schur", "dense"):
+            raise ParameterError(f"step_realization = {self.step_realization!r} must be 'schur' or 'dense'")
 
 
 class PlateControllerCore:
@@ -186,6 +194,7 @@ class PlateControllerCore:
             self.modes.append(OutputFeedback.from_law(ob, law, s.x1_extrapolation if s.collocated else 0.0))
         self.x_field = np.linspace(0.0, 1.0, s.field_rows)
         self._ramp_time = s.load_ramp if s.collocated else 0.0
+        self._m = self.modes[0].observer.n_meas
         self._build_maps()
         self.reset()
 
@@ -230,30 +239,30 @@ class PlateControllerCore:
         self._load_map = Q.reshape(3 * ns, M * 3)
 
     # ------------------------------------------------------------------ state
-    # The running state lives here, one row per mode, so that a step is one
-    # matrix-vector product per mode: buf = [s; y_prev; y_new; U_held] -> [s_new; U_new]
-    # (the layout of OutputFeedback.step_matrix and ModalObserver.step_matrix).
     def reset(self) -> None:
         """Observers at zero, no sample seen yet, loads zero."""
-        ob = self.modes[0].observer
-        self._n, self._m = ob.n_state, ob.n_meas
-        self._buf = np.zeros((len(self.modes), self._n + 2 * self._m + 3))     # [s, y_prev, y_new, U] per mode
+        self._step = make_step(self.modes, self.settings.control_enabled, self.settings.step_realization)
         self._U = np.zeros((len(self.modes), 3))
         self.started = False
         self.steps = 0
         self.loads = np.zeros((3, self.settings.stations))
 
+    @property
+    def realization(self):
+        """The running step (:class:`fmu_controller.realization.ModalStep` or ``DenseStep``)."""
+        return self._step
+
     def get_state(self) -> dict:
         """A deep copy of everything that evolves (for FMU state save/restore)."""
         return {"started": self.started, "steps": self.steps, "loads": self.loads.copy(),
-                "buf": self._buf.copy(), "U": self._U.copy()}
+                "x": self._step.get_state(), "U": self._U.copy()}
 
     def set_state(self, state: dict) -> None:
-        buf = np.array(state["buf"], dtype=float)
-        if buf.shape != self._buf.shape:
-            raise ParameterError(f"controller state of shape {buf.shape} does not fit this controller "
-                                 f"({self._buf.shape})")
-        self._buf = buf
+        x = np.array(state["x"], dtype=float)
+        if x.shape != self._step.state_shape:
+            raise ParameterError(f"controller state of shape {x.shape} does not fit this controller "
+                                 f"({self._step.state_shape})")
+        self._step.set_state(x)
         self._U = np.array(state["U"], dtype=float)
         self.started = bool(state["started"])
         self.steps = int(state["steps"])
@@ -263,10 +272,13 @@ class PlateControllerCore:
         """Re-discretize every observer exactly for a new sample time (the state carries over)."""
         if not (isinstance(dt, numbers.Real) and math.isfinite(dt) and dt > 0):
             raise ParameterError(f"dt = {dt!r} must be a finite sample time > 0")
+        s, y = self._step.observer_states(), self._step.last_sample()
         self.dt = float(dt)
         for m in self.modes:
             m.observer.discretize(self.dt, m.observer.hold)
             m._build_step()
+        self._step = make_step(self.modes, self.settings.control_enabled, self.settings.step_realization)
+        self._step.load(s, y)
 
     # ------------------------------------------------------------------ measurements
     def modal_measurements(self, meas: np.ndarray, held: np.ndarray | None = None) -> np.ndarray:
@@ -319,11 +331,11 @@ class PlateControllerCore:
         The plant has held no load yet, so the first ``Y(1)`` is formed with zero loads.
         """
         y = self._modal(self._check(meas), np.zeros_like(self._U))
-        n, m = self._n, self._m
-        self._buf[:, n:n + m] = y
+        s = self._step.observer_states()
+        self._step.load(s, y)
         if self.settings.control_enabled:
             for k, md in enumerate(self.modes):
-                self._U[k] = md.Gs @ self._buf[k, :n] + md.Gy @ y[k]
+                self._U[k] = md.Gs @ s[k] + md.Gy @ y[k]
             self._U *= self.ramp(0)
         self.started = True
         self.loads = self._synthesize(self._U)
@@ -339,22 +351,11 @@ class PlateControllerCore:
         meas = self._check(meas)  # validates before any state changes
         if not self.started:
             self.start(meas)
-        n, m, buf = self._n, self._m, self._buf
-        y = self._modal(meas, self._U)
-        buf[:, n + m:n + 2 * m] = y
-        buf[:, n + 2 * m:] = self._U
-        if self.settings.control_enabled:
-            for k, md in enumerate(self.modes):
-                out = md.step_matrix @ buf[k]
-                buf[k, :n] = out[:n]
-                self._U[k] = out[n:]
-            g = self.ramp(self.steps + 1)
-            if g != 1.0:        # the soft start: the observers see the loads actually applied
-                self._U *= g
-        else:
-            for k, md in enumerate(self.modes):
-                buf[k, :n] = md.observer.step_matrix @ buf[k]
-        buf[:, n:n + m] = y
+        U = self._step.step(self._modal(meas, self._U), self._U)
+        g = self.ramp(self.steps + 1)
+        if g != 1.0:        # the soft start: the observers see the loads actually applied
+            U *= g
+        self._U = U
         self.steps += 1
         self.loads = self._synthesize(self._U)
         return self.loads.copy()
@@ -368,8 +369,8 @@ class PlateControllerCore:
     # ------------------------------------------------------------------ diagnostics
     def modal_fields(self):
         """Each mode's estimated ModalFields (``eq:w1``) on its observer grid."""
-        n, m = self._n, self._m
-        return [md.observer.fields(state=self._buf[k, :n], u=np.concatenate([self._buf[k, n:n + m], self._U[k]]))
+        s, y = self._step.observer_states(), self._step.last_sample()
+        return [md.observer.fields(state=s[k], u=np.concatenate([y[k], self._U[k]]))
                 for k, md in enumerate(self.modes)]
 
     def estimated_fields(self) -> np.ndarray:

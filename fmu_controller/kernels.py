@@ -971,7 +971,9 @@ def feedback_gains(params: PlateParameters, n: int, design: StateFeedbackDesign 
     n, N = _validate(params, n, design, dx)
 
     def compute() -> dict[str, np.ndarray]:
-        g = solve_kernels(params, n, design, 1.0 / N).gains()
+        # the residual check costs as much as the solve and the controller does not use it:
+        # verification evaluates it (solve_kernels(..., residuals=True), benchmarks/state_feedback.py)
+        g = solve_kernels(params, n, design, 1.0 / N, residuals=False).gains()
         jarr = np.array([[jp.i, jp.j, jp.slope, jp.value] for jp in g.jumps], dtype=float).reshape(-1, 4)
         return {"y": g.y, "Kc": g.Kc, "L": g.L, "Phi": g.Phi, "jumps": jarr, "solve_s": np.array(g.solve_s),
                 "kernel_residual": np.array(g.kernel_residual)}

@@ -36,7 +36,7 @@ from pythonfmu.enums import Fmi2Status
 
 from fmu_controller.controller import MEASUREMENTS, ControllerSettings, MeasurementError, PlateControllerCore
 from fmu_plate import state_bytes
-from fmu_plate.fmi_guard import HostError, deserialize_state, guarded, serialize_state
+from fmu_plate.fmi_guard import HostError, deserialize_state, guarded, serialize_state, vr_index
 from fmu_plate.fmu_config import ACTUATED_EDGE_MEASUREMENTS, load_build_config
 from fmu_plate.parameters import PlateParameters
 
@@ -73,6 +73,11 @@ _PLATE_DOC = {
     "xi": "design model: piston-theory stiffness rho_f U^2/(M k'G h) [dimensionless]",
     "L": "design model: span over chord, plate is (0,1) x (0,L) [dimensionless]",
 }
+
+
+def _shift(index: slice | np.ndarray, offset: int) -> slice | np.ndarray:
+    """``index`` (from :func:`fmu_plate.fmi_guard.vr_index`) moved down by ``offset``."""
+    return slice(index.start - offset, index.stop - offset) if isinstance(index, slice) else index - offset
 
 
 @guarded()
@@ -205,25 +210,24 @@ class PlateController(Fmi2Slave):
         return self._energy, self._fields
 
     def get_real(self, vrs):
-        v = np.asarray(vrs, dtype=np.int64)
+        v, index, lo, hi = vr_index(self, "get_real", vrs)
         if v.size == 0:
             return []
-        lo, hi = int(v.min()), int(v.max())
         if lo >= self._vr_meas0 and hi < self._vr_loads0:
-            return self._meas.ravel()[v - self._vr_meas0].tolist()
+            return self._meas.ravel()[_shift(index, self._vr_meas0)].tolist()
         if lo >= self._vr_loads0:
             self._refresh_outputs()  # a MeasurementError is logged by the guard (fmi2Error)
             if hi < self._vr_diag0:
-                return self._loads.ravel()[v - self._vr_loads0].tolist()
+                return self._loads.ravel()[_shift(index, self._vr_loads0)].tolist()
             energy, fields = self._diagnostics()
             table = np.concatenate([self._loads.ravel(), [energy], fields.ravel()])
-            return table[v - self._vr_loads0].tolist()
+            return table[_shift(index, self._vr_loads0)].tolist()
         return super().get_real(vrs)
 
     def set_real(self, vrs, values):
-        v = np.asarray(vrs, dtype=np.int64)
-        if v.size and v.min() >= self._vr_meas0 and v.max() < self._vr_loads0:
-            self._meas.ravel()[v - self._vr_meas0] = values
+        v, index, lo, hi = vr_index(self, "set_real", vrs)
+        if v.size and lo >= self._vr_meas0 and hi < self._vr_loads0:
+            self._meas.ravel()[_shift(index, self._vr_meas0)] = values
             self._fresh_inputs = True
             return
         super().set_real(vrs, values)
@@ -285,7 +289,7 @@ class PlateController(Fmi2Slave):
         scalars = {"started": bool(core["started"]), "steps": int(core["steps"]), "fresh": bool(self._fresh_inputs),
                    "time": float(self._time)}
         arrays = {"meas": self._meas.copy(), "loads": self._loads.copy(), "core_loads": core["loads"],
-                  "buf": core["buf"], "U": core["U"]}
+                  "x": core["x"], "U": core["U"]}
         return state_bytes.FmuState("PlateController", dict(self._settings), scalars, arrays)
 
     def _set_fmu_state(self, state: Any) -> None:
@@ -293,12 +297,12 @@ class PlateController(Fmi2Slave):
         if core is None:
             raise HostError("setFMUstate before initialization is not supported")
         shapes = {"meas": self._meas.shape, "loads": self._loads.shape, "core_loads": core.loads.shape,
-                  "buf": core._buf.shape, "U": core._U.shape}
+                  "x": core.realization.state_shape, "U": core._U.shape}
         state = state_bytes.check_state(state, "PlateController", self._settings, shapes,
                                         ("started", "steps", "fresh", "time"))
         a, sc = state.arrays, state.scalars
         core.set_state({"started": sc["started"], "steps": sc["steps"], "loads": a["core_loads"],
-                        "buf": a["buf"], "U": a["U"]})
+                        "x": a["x"], "U": a["U"]})
         self._meas = np.array(a["meas"], dtype=float)
         self._loads = np.array(a["loads"], dtype=float)
         self._fresh_inputs = bool(sc["fresh"])

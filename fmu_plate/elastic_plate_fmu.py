@@ -45,7 +45,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
 from fmu_plate import state_bytes
-from fmu_plate.fmi_guard import HostError, deserialize_state, guarded, serialize_state
+from fmu_plate.fmi_guard import HostError, deserialize_state, guarded, serialize_state, vr_index
 from fmu_plate.fmu_config import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS, field_x_grid, load_build_config
 from fmu_plate.initial import IC_FILTER_CUTOFF, SMOOTH_AMPLITUDE, InitialStateSpec
 from fmu_plate.parameters import ParameterError, PlateParameters
@@ -214,8 +214,13 @@ class ElasticPlate(Fmi2Slave):
         self._kind_arr = np.asarray(self._kind)
         self._buf = np.asarray(self._values, dtype=float)
         self._in_vr = np.flatnonzero(self._kind_arr == _IN)  # U1[1..Ns], U2[..], U3[..]
+        self._in_index = slice(int(self._in_vr[0]), int(self._in_vr[-1]) + 1)
+        assert np.array_equal(self._in_vr, np.arange(self._in_index.start, self._in_index.stop))
         self._edge_vr = np.flatnonzero(self._kind_arr == _EDGE)
         self._act_vr = np.flatnonzero(self._kind_arr == _ACT)
+        meas_vr = np.concatenate([self._edge_vr, self._act_vr])      # registered in this order
+        self._meas_index = slice(int(meas_vr[0]), int(meas_vr[-1]) + 1)
+        assert np.array_equal(meas_vr, np.arange(self._meas_index.start, self._meas_index.stop))
         self._energy_vr = np.flatnonzero(self._kind_arr == _ENERGY)
         self._field_vr = np.flatnonzero(self._kind_arr == _FIELD)
         self._stale = {_EDGE: True, _ACT: True, _ENERGY: True, _FIELD: True}
@@ -274,7 +279,7 @@ class ElasticPlate(Fmi2Slave):
             self.log(f"doStep of {step_size!r} s needs more than {MAX_SUBSTEPS} sub-steps of dt_max = "
                      f"{self._model.dt_max!r} s; step refused", Fmi2Status.error)
             return False
-        u = self._buf[self._in_vr]
+        u = self._buf[self._in_index]
         try:
             new = self._model.step(PlateState(float(current_time), self._state.z), step_size,
                                    u[:NS], u[NS : 2 * NS], u[2 * NS :])
@@ -295,10 +300,9 @@ class ElasticPlate(Fmi2Slave):
         if model is None or state is None:
             self._buf[self._vr_of(kind)] = 0.0  # before initialization: nothing computed yet
             return
-        if kind == _EDGE:
-            self._buf[self._edge_vr] = model.edge_output_array(state).ravel()
-        elif kind == _ACT:  # its own product: a host that reads only the free edge does not pay for it
-            self._buf[self._act_vr] = model.actuated_edge_output_array(state).ravel()
+        if kind in (_EDGE, _ACT):  # one product gives both edges (PlateModel.edge_measurements)
+            self._buf[self._meas_index] = model.edge_measurements(state).ravel()
+            self._stale[_EDGE] = self._stale[_ACT] = False
         elif kind == _ENERGY:
             self._buf[self._energy_vr] = model.energies(state)
         elif kind == _FIELD:
@@ -310,25 +314,24 @@ class ElasticPlate(Fmi2Slave):
         return {_EDGE: self._edge_vr, _ACT: self._act_vr, _ENERGY: self._energy_vr, _FIELD: self._field_vr}[kind]
 
     def get_real(self, vrs: list[int]) -> list[float]:
-        v = np.asarray(vrs, dtype=np.intp)
+        v, index, lo, hi = vr_index(self, "get_real", vrs)
         if v.size == 0:
             return []
-        if v.min() < 0 or v.max() >= self._kind_arr.size:
+        if lo < 0 or hi >= self._kind_arr.size:
             raise ValueError(f"value reference out of range: {vrs}")
-        kinds = self._kind_arr[v]
+        kinds = self._kind_arr[index]
         if kinds.min() < 0:
             raise TypeError(f"value reference {int(v[kinds < 0][0])} is not of type Real")
-        if any(self._stale.values()):
-            for kind, stale in self._stale.items():
-                if stale and (kinds == kind).any():
-                    self._refresh(kind)
-        return self._buf[v].tolist()
+        for kind, stale in self._stale.items():
+            if stale and (kinds == kind).any():
+                self._refresh(kind)
+        return self._buf[index].tolist()
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
-        v = np.asarray(vrs, dtype=np.intp)
+        v, index, lo, hi = vr_index(self, "set_real", vrs)
         if v.size == 0:
             return
-        kinds = self._kind_arr[v]
+        kinds = self._kind_arr[index]
         bad = (kinds != _IN) & ((kinds != _PAR) | (self._model is not None))
         if bad.any():
             name = self.vars[int(v[bad][0])].name
@@ -336,7 +339,7 @@ class ElasticPlate(Fmi2Slave):
                              "initialization, are settable)")
         # NaN/Inf inputs are stored as given and refused by do_step, so that the
         # failure is reported by the step (fmi2Discard) with the state unchanged.
-        self._buf[v] = np.asarray(values, dtype=float)
+        self._buf[index] = values
 
     # ------------------------------------------------------------------ FMU state
     def _get_fmu_state(self) -> state_bytes.FmuState:

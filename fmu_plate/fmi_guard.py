@@ -46,7 +46,7 @@ from pythonfmu.variables import Boolean, Integer, Real, String
 
 from fmu_plate import state_bytes
 
-__all__ = ["HostError", "guarded", "last_caller", "refuse_static", "status_channel"]
+__all__ = ["HostError", "guarded", "last_caller", "refuse_static", "status_channel", "vr_index"]
 
 INSTANTIATED, INITIALIZATION, STEP, TERMINATED = "instantiated", "initialization", "step", "terminated"
 _TYPES = {"real": Real, "integer": Integer, "boolean": Boolean, "string": String}
@@ -340,12 +340,59 @@ def refuse_static(call: str, exc: BaseException, fallback: Any) -> Any:
     raise exc
 
 
+class VrIndex(tuple):
+    """``(v, index, lo, hi)``: the value references as an int array, an index into a
+    buffer ordered by value reference (a slice when they are contiguous and ascending),
+    and their smallest and largest value (-1 for none)."""
+
+    __slots__ = ()
+
+
+def vr_index(slave: Any, key: str, vrs: Any) -> VrIndex:
+    """The :class:`VrIndex` of the value references ``vrs`` of the call ``key``.
+
+    The last list of each call is remembered on the slave: a master repeats its
+    lists every step, and one list comparison (an identity test for the second
+    look-up within a call, guard then slave) replaces tens of microseconds of
+    numpy conversions and checks (``docs/speed.md``, section 4).
+    """
+    cache = slave.__dict__.setdefault("_fmi_vr", {})
+    hit = cache.get(key)
+    if hit is not None and (hit[0] is vrs or hit[0] == vrs):
+        cache[key] = (vrs, hit[1])
+        return hit[1]
+    try:
+        v = np.array(vrs, dtype=np.int64).reshape(-1)
+    except (TypeError, ValueError, OverflowError):
+        raise HostError(f"value references {vrs!r} are not integers") from None
+    index: slice | np.ndarray = v.astype(np.intp)
+    if v.size > 1 and (np.diff(v) == 1).all():
+        index = slice(int(v[0]), int(v[-1]) + 1)
+    out = VrIndex((v, index, int(v.min()) if v.size else -1, int(v.max()) if v.size else -1))
+    if type(vrs) is list:
+        cache[key] = (vrs, out)
+    return out
+
+
 def _check_get(slave: Any, vrs: Any, *, kind: str) -> None:
-    _variables(slave, kind, vrs)
+    ix = vr_index(slave, "get_" + kind, vrs)
+    ok = slave.__dict__.setdefault("_fmi_ok", {})
+    if ok.get("get_" + kind) is not ix:
+        _variables(slave, kind, ix[0])
+        ok["get_" + kind] = ix
 
 
 def _check_set_entry(slave: Any, vrs: Any, values: Any, *, kind: str) -> None:
-    _check_set(slave, kind, vrs, values)
+    ix = vr_index(slave, "set_" + kind, vrs)
+    ok = slave.__dict__.setdefault("_fmi_ok", {})
+    if ok.get("set_" + kind) is ix:      # inputs only (see below): always settable
+        if len(values) != len(vrs):
+            raise HostError(f"{len(values)} values for {len(vrs)} value references")
+        return
+    _check_set(slave, kind, ix[0], values)
+    _, settable = _table(slave)
+    if ix[0].size and (settable[ix[0]] == _INPUT).all():
+        ok["set_" + kind] = ix
 
 
 def serialize_state(state: Any) -> bytes:

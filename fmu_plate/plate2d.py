@@ -154,8 +154,7 @@ def _single_threaded_blas() -> Iterator[None]:
     The blocks are small (a few hundred unknowns): multi-threaded OpenBLAS gains
     nothing there and, on a loaded 2-core machine, was measured 10x slower for
     the set-up and up to 300x slower for a step (threads waiting for a busy
-    core). The thread-local setting leaves the host's other threads alone; it
-    costs about a microsecond per call.
+    core). The thread-local setting leaves the host's other threads alone.
     """
     setters = _openblas_thread_setters()
     old = [fn(1) for fn in setters]
@@ -167,12 +166,21 @@ def _single_threaded_blas() -> Iterator[None]:
 
 
 def _blas_single(method):
-    """Decorator: run ``method`` under :func:`_single_threaded_blas`."""
+    """Decorator: run ``method`` with one BLAS thread in the calling thread (as
+    :func:`_single_threaded_blas`, without a generator: it wraps every step)."""
 
     @functools.wraps(method)
     def wrapper(*args, **kwargs):
-        with _single_threaded_blas():
+        setters = _BLAS_SETTERS if _BLAS_SETTERS is not None else _openblas_thread_setters()
+        if not setters:
             return method(*args, **kwargs)
+        old = [fn(1) for fn in setters]
+        try:
+            return method(*args, **kwargs)
+        finally:
+            for fn, n in zip(setters, old):
+                if n != 1:
+                    fn(max(int(n), 1))
 
     return wrapper
 
@@ -675,6 +683,27 @@ def _re_rows(C: np.ndarray) -> np.ndarray:
     return out
 
 
+def _edge_selection(stations: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gather indices and signs of :meth:`PlateModel._edges`, both (15, Ns).
+
+    The traces (:meth:`PlateModel._edge_traces`) are, by column, q_w, q_a, q_b at
+    x = 0 (0..2) and x = 1 (3..5), then the rates in the same order (6..11); the
+    station map stacks the sine synthesis (rows 0..Ns-1), the cosine synthesis
+    and the cosine synthesis of d/dy. The free edge's outputs are w, w_t,
+    w_x = alpha, alpha, alpha_t, alpha_x = 0, beta, beta_t, beta_x = -alpha_y
+    (free-edge conditions); the actuated edge's w, w_t, alpha, alpha_t, beta, beta_t.
+    """
+    SIN, COS, DY = range(3)
+    # output row -> (station block, trace column, sign); sign 0 is a zero row
+    free = [(SIN, 0, 1), (SIN, 6, 1), (SIN, 1, 1), (SIN, 1, 1), (SIN, 7, 1), (SIN, 1, 0),
+            (COS, 2, 1), (COS, 8, 1), (DY, 1, -1)]
+    act = [(SIN, 3, 1), (SIN, 9, 1), (SIN, 4, 1), (SIN, 10, 1), (COS, 5, 1), (COS, 11, 1)]
+    j = np.arange(stations)
+    gather = np.array([(blk * stations + j) * 12 + col for blk, col, _ in free + act])
+    sign = np.array([[float(sg)] * stations for _, _, sg in free + act])
+    return gather, sign
+
+
 class PlateModel:
     """The discretized plate with an exact per-block modal trapezoidal stepper.
 
@@ -903,23 +932,30 @@ class PlateModel:
         T_sin = S.T @ My @ Iy
         T_cos = Cc.T @ My @ Iy
         self._T_sin, self._T_cos = T_sin[kidx], T_cos[kidx]
+        self._T_load = np.stack([self._T_sin, self._T_sin, self._T_cos])
         if not self._all_blocks:
             rest = np.setdiff1d(np.arange(ny + 1), kidx)
             self._T_rest = np.concatenate([T_sin[rest], T_cos[rest]])
         self._build_edge_maps()
 
     def _build_edge_maps(self) -> None:
-        """Reconstruction rows of the edge traces (part of the shared decomposition)."""
+        """Reconstruction rows of the edge traces (part of the shared decomposition).
+
+        Only the position rows q_w, q_a, q_b at x = 0 and x = 1 are kept: the
+        columns of ``V`` are eigenvectors of ``[q; v]' = A [q; v]`` with ``q' = v``,
+        so their rate rows are ``lam`` times their position rows (to 4e-12
+        relative at the default grid, ``docs/speed.md`` section 3), and the rate
+        traces are the position rows applied to ``lam z``. One product per step
+        for both edges, with half the memory of separate rate rows.
+        """
         n1, N = self._n1, self._N
-        # q_w, v_w, q_a, v_a, q_b, v_b at x = 0 (free edge) in the padded layout, and
-        # the same rows at x = 1 (actuated edge). One product per edge: the batched
-        # product costs in proportion to its rows (measured 54 us for 6, 104 us for 12
-        # at the default grid), so a joint product would save nothing, and it would
-        # change the free-edge values by rounding depending on whether the actuated
-        # edge is read too.
-        at_node = np.array([0, N, n1, N + n1, 2 * n1, N + 2 * n1])
-        self._C_edge = np.ascontiguousarray(self._V_re[:, at_node, :])
-        self._C_edge_act = np.ascontiguousarray(self._V_re[:, at_node + n1 - 1, :])
+        at_node = np.array([0, n1, 2 * n1, n1 - 1, 2 * n1 - 1, 3 * n1 - 1])
+        Cq = self._V_re[:, at_node, :]                      # (blocks, 6, 2 m): Re(c z) = Cq z.view(float)
+        self._C_edgeT = np.ascontiguousarray(Cq.transpose(0, 2, 1))
+        # alpha_y on the edge: the L2 projection of d/dy of the sine-space trace onto the
+        # cosine space is diagonal in k (self._dy)
+        self._edge_station_map = np.vstack([self._S_st, self._C_st, self._C_st * self._dy])
+        self._edge_gather, self._edge_sign = _edge_selection(self.grid.stations)
 
     def _mode_wavenumbers(self, Q: np.ndarray, n_fields: int) -> np.ndarray:
         """x-wavenumber of each eigenmode (columns of the position part ``Q``).
@@ -1140,25 +1176,26 @@ class PlateModel:
         Returns None when all three are None. Raises :class:`PlateInputError` for
         a wrong shape or a NaN/Inf entry (naming the first bad entry, 1-based).
         """
+        return self._loads(U1, U2, U3)
+
+    def _loads(self, U1, U2, U3) -> np.ndarray | None:
         if U1 is None and U2 is None and U3 is None:
             return None
         ns = self.grid.stations
-        us = []
-        for name, U in (("U1", U1), ("U2", U2), ("U3", U3)):
-            U = np.zeros(ns) if U is None else np.asarray(U, dtype=float)
-            if U.shape != (ns,):
-                raise PlateInputError(f"{name} has shape {U.shape}, expected ({ns},)")
-            if not np.isfinite(U).all():
-                bad = int(np.flatnonzero(~np.isfinite(U))[0])
-                raise PlateInputError(f"input {name}[{bad + 1}] = {float(U[bad])!r} is not finite; step refused")
-            us.append(U)
-        out = np.empty((self.blocks.size, 3))
-        out[:, 0] = self._T_sin @ us[0]
-        out[:, 1] = self._T_sin @ us[1]
-        out[:, 2] = self._T_cos @ us[2]
-        if not self._all_blocks and any(np.any(u) for u in us):
+        U = np.zeros((3, ns))
+        for i, (name, Ui) in enumerate((("U1", U1), ("U2", U2), ("U3", U3))):
+            if Ui is not None:
+                Ui = np.asarray(Ui, dtype=float)
+                if Ui.shape != (ns,):
+                    raise PlateInputError(f"{name} has shape {Ui.shape}, expected ({ns},)")
+                U[i] = Ui
+        if not np.isfinite(U).all():
+            i, bad = np.argwhere(~np.isfinite(U))[0]
+            raise PlateInputError(f"input U{i + 1}[{bad + 1}] = {float(U[i, bad])!r} is not finite; step refused")
+        if not self._all_blocks and U.any():
             raise PlateInputError("non-zero inputs reach transform indices that this reduced model does not build")
-        return out
+        # one stacked product: U1, U2 on the sine space, U3 on the cosine space
+        return np.matmul(self._T_load, U[:, :, None])[..., 0].T
 
     @_blas_single
     def step(
@@ -1190,7 +1227,7 @@ class PlateModel:
         dt = float(dt)
         if not (math.isfinite(dt) and dt > 0.0):
             raise PlateInputError(f"step size dt = {dt!r} must be finite and > 0")
-        u = self.loads(U1, U2, U3)
+        u = self._loads(U1, U2, U3)
         if state.z.shape != self._lam.shape:
             raise PlateInputError(f"state has shape {state.z.shape}, expected {self._lam.shape}")
         R, G = self._step_factors(dt)
@@ -1226,36 +1263,39 @@ class PlateModel:
         zr = np.ascontiguousarray(state.z).view(float)
         return np.matmul(self._V_re, zr[..., None])[..., 0]
 
-    def _edge_traces(self, state: PlateState, C: np.ndarray) -> np.ndarray:
-        """Transformed edge values ``(n_blocks, rows)`` for the rows of ``C`` (see ``_build``)."""
+    def _edge_traces(self, state: PlateState) -> np.ndarray:
+        """Transformed edge values ``(n_blocks, 12)``: q_w, q_a, q_b at x = 0 and at
+        x = 1, then the rates v_w, v_a, v_b in the same order (``_build_edge_maps``)."""
         if state.z.shape != self._lam.shape:
             raise PlateInputError(f"state has shape {state.z.shape}, expected {self._lam.shape}")
-        zr = np.ascontiguousarray(state.z).view(float)
-        return np.matmul(C, zr[..., None])[..., 0]
+        Z = np.empty((self._lam.shape[0], 2, self._lam.shape[1]), complex)
+        Z[:, 0] = state.z
+        np.multiply(self._lam, state.z, out=Z[:, 1])
+        return np.matmul(Z.view(float), self._C_edgeT).reshape(-1, 12)
 
-    def _free_edge_from(self, e: np.ndarray) -> np.ndarray:
-        """(9, Ns) free-edge measurements from the x = 0 traces q_w, v_w, q_a, v_a, q_b, v_b."""
-        out = np.empty((9, self.grid.stations))
-        sine = self._S_st @ e[:, :4]  # w, w_t, alpha, alpha_t
-        cosine = self._C_st @ np.stack([e[:, 4], e[:, 5], self._dy * e[:, 2]], axis=1)  # beta, beta_t, alpha_y
-        out[0], out[1], out[2], out[3], out[4] = sine[:, 0], sine[:, 1], sine[:, 2], sine[:, 2], sine[:, 3]
-        out[5] = 0.0  # alpha_x = 0 on the free edge
-        out[6], out[7], out[8] = cosine[:, 0], cosine[:, 1], -cosine[:, 2]  # beta_x = -alpha_y
-        return out
+    def _edges(self, state: PlateState) -> np.ndarray:
+        """Both edges' measurements (15, Ns): the free edge's 9 rows, then the actuated edge's 6.
 
-    def _actuated_edge_from(self, e: np.ndarray) -> np.ndarray:
-        """(6, Ns) actuated-edge measurements from the x = 1 traces (same layout)."""
-        sine = self._S_st @ e[:, :4]  # w, w_t, alpha, alpha_t: sine space
-        cosine = self._C_st @ e[:, 4:6]  # beta, beta_t: cosine space
-        return np.concatenate([sine.T, cosine.T])
+        One product takes every trace to the stations in the sine space, the
+        cosine space and (for alpha_y at x = 0) the cosine space after d/dy; a
+        fixed gather with signs puts them in output order (:func:`_edge_selection`).
+        """
+        at_stations = self._edge_station_map @ self._edge_traces(state)    # (3 Ns, 12)
+        return np.take(at_stations, self._edge_gather) * self._edge_sign
+
+    @_blas_single
+    def edge_measurements(self, state: PlateState) -> np.ndarray:
+        """Both edges' measurements (15, Ns), in the controller's input order:
+        :data:`fmu_plate.fmu_config.EDGE_MEASUREMENTS` at (0, y_j), then
+        :data:`~fmu_plate.fmu_config.ACTUATED_EDGE_MEASUREMENTS` at (1, y_j)."""
+        return self._edges(state)
 
     @_blas_single
     def edge_output_arrays(self, state: PlateState) -> tuple[np.ndarray, np.ndarray]:
         """Free-edge and actuated-edge measurements, from one reconstruction of the edge traces.
 
-        Each edge is one batched product (see ``_build``); the results are
-        bit-identical to :meth:`edge_output_array` and
-        :meth:`actuated_edge_output_array`.
+        Bit-identical to :meth:`edge_output_array` and :meth:`actuated_edge_output_array`
+        (one product for both edges, whichever is asked for).
 
         Returns
         -------
@@ -1266,13 +1306,13 @@ class PlateModel:
             At (1, y_j), in :data:`fmu_plate.fmu_config.ACTUATED_EDGE_MEASUREMENTS`
             order (as :meth:`actuated_edge_output_array`).
         """
-        return (self._free_edge_from(self._edge_traces(state, self._C_edge)),
-                self._actuated_edge_from(self._edge_traces(state, self._C_edge_act)))
+        out = self._edges(state)
+        return out[:9], out[9:]
 
     @_blas_single
     def edge_output_array(self, state: PlateState) -> np.ndarray:
         """The free-edge measurements as an array (9, Ns) in :attr:`EdgeOutputs.NAMES` order."""
-        return self._free_edge_from(self._edge_traces(state, self._C_edge))
+        return self._edges(state)[:9]
 
     @_blas_single
     def actuated_edge_output_array(self, state: PlateState) -> np.ndarray:
@@ -1282,7 +1322,7 @@ class PlateModel:
         (1, y_j), in :data:`fmu_plate.fmu_config.ACTUATED_EDGE_MEASUREMENTS` order
         (the FMU's ``act_<name>[j]``). Both edges at once: :meth:`edge_output_arrays`.
         """
-        return self._actuated_edge_from(self._edge_traces(state, self._C_edge_act))
+        return self._edges(state)[9:]
 
     def edge_outputs(self, state: PlateState) -> EdgeOutputs:
         """The free-edge measurements at the stations."""

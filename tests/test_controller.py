@@ -142,7 +142,7 @@ def test_nan_measurement_is_refused_and_changes_nothing(core):
     with pytest.raises(MeasurementError, match=r"act_beta_t\[3\] = -inf is not finite"):
         core.step(bad)
     after = core.get_state()
-    assert np.array_equal(before["buf"], after["buf"]) and after["steps"] == before["steps"]
+    assert np.array_equal(before["x"], after["x"]) and after["steps"] == before["steps"]
     assert np.array_equal(before["U"], after["U"])
 
 
@@ -184,19 +184,46 @@ def test_paper_design_reproduces_the_pinned_outputs():
     """collocated=False is the paper's design as it was before the collocated variant: bit for bit.
 
     The reference was computed by ``tests/data/make_paper_design_reference.py`` on the tree
-    before the variant existed (docstring there).
+    before the variant existed (docstring there), with the dense propagators, which
+    ``step_realization="dense"`` still runs (the Schur step agrees to rounding:
+    ``test_schur_step_equals_the_dense_step``).
     """
     from pathlib import Path
 
     ref = np.load(Path(__file__).parent / "data" / "paper_design_reference.npz")
     core = PlateControllerCore(ControllerSettings(N=3, observer_nx=25, kernel_dx=0.02, delta=(2.0, 2.0, 2.0),
-                                                  l=(20.0, 20.0, 20.0), collocated=False), dt=1e-3)
+                                                  l=(20.0, 20.0, 20.0), collocated=False,
+                                                  step_realization="dense"), dt=1e-3)
     samples = ref["samples"]
     loads = np.array([core.start(samples[0])] + [core.step(m) for m in samples[1:]])
     np.testing.assert_array_equal(loads, ref["loads"])
     np.testing.assert_array_equal(core.estimated_fields(), ref["fields"])
     assert core.estimated_energy() == float(ref["energy_hat"])
     assert np.abs(loads).max() > 1e-2          # not a comparison of zeros
+
+
+@pytest.mark.parametrize("collocated", [True, False], ids=["collocated", "paper"])
+def test_schur_step_equals_the_dense_step(collocated):
+    """The Schur realization (default) gives the dense propagators' loads and estimates to rounding,
+    over a long run with the soft start, the extrapolation and a change of the sample time."""
+    kw = dict(FAST, collocated=collocated, load_ramp=0.01)
+    dense = PlateControllerCore(ControllerSettings(**kw, step_realization="dense"), dt=1e-3)
+    schur = PlateControllerCore(ControllerSettings(**kw), dt=1e-3)
+    assert schur.realization.kind == "schur" and dense.realization.kind == "dense"
+    rng = np.random.default_rng(11)
+    samples = [_station_values(dense, rng)[1] * 1e-2 for _ in range(40)]
+    a = [dense.start(samples[0])] + [dense.step(m) for m in samples[1:20]]
+    b = [schur.start(samples[0])] + [schur.step(m) for m in samples[1:20]]
+    dense.set_dt(2e-3)
+    schur.set_dt(2e-3)
+    a += [dense.step(m) for m in samples[20:]]
+    b += [schur.step(m) for m in samples[20:]]
+    scale = np.abs(a).max()
+    assert scale > 1e-3
+    np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(schur.realization.observer_states(), dense.realization.observer_states(),
+                               rtol=0, atol=1e-12 * np.abs(dense.realization.observer_states()).max())
+    np.testing.assert_allclose(schur.estimated_energy(), dense.estimated_energy(), rtol=1e-10, atol=0)
 
 
 def test_soft_start_ramps_the_loads_and_ends():

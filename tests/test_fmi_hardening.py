@@ -216,6 +216,31 @@ def test_bad_states_and_calls_are_errors_and_the_instance_steps_on_exactly(name,
 
 
 @pytest.mark.parametrize("name", ["ElasticPlate", "PlateController"])
+def test_a_repeated_value_reference_list_is_checked_whenever_it_changes(name, unzipped, callbacks):
+    """The guard remembers the last accepted list of each call (docs/speed.md, section 4):
+    the same list again is accepted, any change (an output, a wrong count) is checked again."""
+    r = Run(unzipped, callbacks, name, f"cache_{name}")
+    try:
+        r.step(3)
+        ins = list(r.inputs)
+        assert _status(r.fmu.setReal, ins, [0.0] * len(ins)) == 0
+        assert _status(r.fmu.setReal, ins, [0.0] * len(ins)) == 0
+        changed = ins[:-1] + [r.outputs[0]]            # same length, last entry an output
+        assert _status(r.fmu.setReal, changed, [0.0] * len(changed)) == ERROR
+        assert _status(r.fmu.setReal, ins[:-1] + [10**6], [0.0] * len(ins)) == ERROR
+        assert _status(r.fmu.setReal, ins, [0.0] * len(ins)) == 0
+        outs = list(r.outputs)
+        got = r.fmu.getReal(outs)
+        np.testing.assert_array_equal(r.fmu.getReal(outs), got)
+        assert _status(r.fmu.getReal, outs[:-1] + [10**6]) == ERROR
+        assert _status(r.fmu.getInteger, outs) == ERROR    # same list, another type
+        np.testing.assert_array_equal(r.fmu.getReal(outs), got)
+        assert not any(st == 4 for st, _ in r.log), r.log
+    finally:
+        r.free()
+
+
+@pytest.mark.parametrize("name", ["ElasticPlate", "PlateController"])
 def test_do_step_before_initialization_is_an_error(name, unzipped, callbacks):
     r = Run(unzipped, callbacks, name, f"early_{name}", init=False)
     try:
