@@ -113,7 +113,7 @@ def main(argv=None) -> int:
     if a.json:
         print(json.dumps(res, indent=1))
     else:
-        print(f"PlateController (N=3, Ns=37, 1 ms)        measured      target")
+        print("PlateController (N=3, Ns=37, 1 ms)        measured      target")
         print(f"  doStep median (fmpy)           {res['doStep_median_us']:10.1f} us   <= 100 us")
         print(f"  setReal+doStep+getReal median  {res['exchange_median_us']:10.1f} us")
         print(f"  init, empty kernel cache       {cold:10.2f} s    <= 5 s")

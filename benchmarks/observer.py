@@ -1,6 +1,6 @@
 """Finite-time estimation, output-feedback decay, variants, robustness and speed of the observer.
 
-Plant: the modal Riemann simulator (``fmu_controller.modal_sim.RiemannPlant``,
+Plant: the modal Riemann simulator (``verification.modal_sim.RiemannPlant``,
 physical inputs, exact zero-order-hold stepping), from the paper's initial
 values (docs/model.md, section 2.1). Unless ``plant_nx`` says otherwise it uses the
 observer's grid and differences, so the observer error obeys the discretized
@@ -44,14 +44,16 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from fmu_controller.kernels import StateFeedbackDesign, feedback_gains  # noqa: E402
-from fmu_controller.modal_sim import RiemannPlant, paper_initial_state  # noqa: E402
-from fmu_controller.observer import ModalObserver, run_on_plant  # noqa: E402
+from verification.modal_sim import RiemannPlant, paper_initial_state  # noqa: E402
+from fmu_controller.observer import ModalObserver  # noqa: E402
+from verification.estimation import run_on_plant  # noqa: E402
 from fmu_controller.observer_kernels import ObserverDesign, kernel_residuals, solve_observer_kernels  # noqa: E402
 from fmu_controller.output_feedback import OutputFeedback  # noqa: E402
 from fmu_controller.riemann import RiemannModel  # noqa: E402
-from fmu_controller.decay import fit_decay_rate  # noqa: E402
+from verification.decay import fit_decay_rate  # noqa: E402
 from fmu_controller.state_feedback import StateFeedbackLaw  # noqa: E402
 from fmu_plate import PlateParameters  # noqa: E402
+from verification.closed_loop import closed_loop as closed_loop_matrix, closed_loop_X  # noqa: E402
 
 VARIANTS = {
     "corrected": {},
@@ -105,8 +107,8 @@ def closed_loop(params_plant, params_design, n, delta, l, nx, plant_nx, cache, g
     g = feedback_gains(params_design, n, StateFeedbackDesign(delta), dx=0.01, cache_dir=gcache)
     of = OutputFeedback.from_law(obs, StateFeedbackLaw(g, obs.x))
     plant = RiemannPlant(RiemannModel(params_plant, n), nx=plant_nx, input="physical")
-    A = of.closed_loop(plant)
-    t, X = of.closed_loop_X(plant, t_end, dt, A=A)
+    A = closed_loop_matrix(of, plant)
+    t, X = closed_loop_X(of, plant, t_end, dt, A=A)
     # Xh feeds nothing (the law uses the measured X): its eigenvalues -L_i lambda_i are left out
     keep = np.ones(A.shape[0], bool)
     keep[plant.n_state + np.arange(obs.n_state)[obs.sl_X]] = False

@@ -397,7 +397,7 @@ def main(argv: list[str] | None = None) -> int:
             top = ", ".join(f"{t['freq_rad_s']:.0f} rad/s (kx/pi N {t['kx_over_pi_N']:.2f}, {t['share']:.1e})"
                             for t in b["top"])
             print(f"   {grid:6s} k = {b['block']}: {b['share']:.2e}; {top}")
-    print(f"   by field family (the mode's largest kinetic part), share of Omega_a(0):")
+    print("   by field family (the mode's largest kinetic part), share of Omega_a(0):")
     for grid, blocks in result["families"].items():
         for b in blocks:
             print(f"   {grid:6s} k = {b['block']}: w {b['w']:.2e}  alpha {b['alpha']:.2e}  beta {b['beta']:.2e}")

@@ -1,7 +1,7 @@
 """Robustness of the collocated output feedback: the cap on delta and three remedies.
 
 Continuous-time closed-loop spectra of one mode: the project's modal Riemann plant
-(:class:`fmu_controller.modal_sim.RiemannPlant`, physical inputs) on a grid finer than
+(:class:`verification.modal_sim.RiemannPlant`, physical inputs) on a grid finer than
 the observer's, the collocated observer (:class:`fmu_controller.observer.ModalObserver`,
 ``x1_condition="collocated"``) and the law of
 :class:`fmu_controller.output_feedback.OutputFeedback`. See ``docs/robustness_remedies.md``.
@@ -36,12 +36,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from fmu_plate.parameters import PlateParameters  # noqa: E402
 from fmu_controller.kernels import StateFeedbackDesign, feedback_gains  # noqa: E402
-from fmu_controller.modal_sim import RiemannPlant  # noqa: E402
+from verification.modal_sim import RiemannPlant  # noqa: E402
 from fmu_controller.observer import ModalObserver  # noqa: E402
 from fmu_controller.observer_kernels import ObserverDesign  # noqa: E402
 from fmu_controller.output_feedback import OutputFeedback  # noqa: E402
 from fmu_controller.riemann import RiemannModel  # noqa: E402
 from fmu_controller.state_feedback import StateFeedbackLaw  # noqa: E402
+from verification.closed_loop import closed_loop, plant_measurement  # noqa: E402
 
 PARAMS = PlateParameters()
 
@@ -167,7 +168,7 @@ def filtered_closed_loop(of: OutputFeedback, pl: RiemannPlant, wc: float, part: 
     ndarray
         Matrix on ``[s_plant; s_observer; f]``; the observer is fed the applied ``U``.
     """
-    Cy, Dy = of._plant_measurement(pl)
+    Cy, Dy = plant_measurement(of, pl)
     ob = of.observer
     npl, no, nm = pl.n_state, ob.n_state, ob.n_meas
     By, BU = ob.B[:, :nm], ob.B[:, nm:]
@@ -211,7 +212,7 @@ def loop(case: Case, rho: float = 0.0, wc: float | None = None, part: str = "all
     of = feedback(case, rho)
     pl = plant(case.n, case.plant_nx, case.plant_order)
     if wc is None:
-        return of.closed_loop(pl)
+        return closed_loop(of, pl)
     return filtered_closed_loop(of, pl, wc, part)
 
 
@@ -248,7 +249,7 @@ def capping_mode(case: Case, rho: float = 0.0) -> dict:
     of = feedback(case, rho)
     pl = plant(case.n, case.plant_nx, case.plant_order)
     ob = of.observer
-    A = of.closed_loop(pl)
+    A = closed_loop(of, pl)
     ev, V = np.linalg.eig(A)
     k = int(np.argmax(ev.real))
     v = V[:, k]
@@ -277,7 +278,7 @@ def capping_mode(case: Case, rho: float = 0.0) -> dict:
 def _plant_fields(of: OutputFeedback, pl: RiemannPlant, sp: np.ndarray, so: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Full-grid ``Z``, ``Y`` of the plant part of a closed-loop eigenvector (loads from the law)."""
-    Cy, Dy = of._plant_measurement(pl)
+    Cy, Dy = plant_measurement(of, pl)
     U = np.linalg.solve(np.eye(3) - of.Gy @ Dy, of.Gs @ so + of.Gy @ Cy @ sp)
     v = pl.P_s @ sp + pl.P_u @ U
     N = pl.N

@@ -2,7 +2,7 @@
 
 For each mode n = 0..3 and delta = (1, 2, 3), (5, 5, 5): the kernels at dx = 0.01
 (solve time: median of 3), the cached-gain load time (median of 20), the closed
-loop of the modal Riemann simulator (``fmu_controller.modal_sim``, exact
+loop of the modal Riemann simulator (``verification.modal_sim``, exact
 zero-order-hold stepping) from the paper's initial values, the decay rate of
 each component of X fitted from t = 1.2 sqrt(eps) over 2.5 e-folds, and the
 largest ``||sigma(t)|| / ||sigma(0)||`` after 1.2 sqrt(eps). Then the kernel
@@ -28,9 +28,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from fmu_controller.kernels import StateFeedbackDesign, feedback_gains, solve_kernels  # noqa: E402
-from fmu_controller.modal_sim import RiemannPlant, paper_initial_state  # noqa: E402
+from verification.modal_sim import RiemannPlant, paper_initial_state  # noqa: E402
 from fmu_controller.riemann import RiemannModel  # noqa: E402
-from fmu_controller.decay import fit_decay_rate  # noqa: E402
+from verification.decay import fit_decay_rate  # noqa: E402
 from fmu_controller.state_feedback import BacksteppingTransform, StateFeedbackLaw  # noqa: E402
 from fmu_plate import PlateParameters  # noqa: E402
 

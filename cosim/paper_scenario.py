@@ -31,7 +31,7 @@ import numpy as np
 from fmu_plate import PlateParameters
 
 from . import figures
-from fmu_controller.decay import DecayFit, fit_decay_rate
+from verification.decay import DecayFit, fit_decay_rate
 from .master import CosimResult, run_cosimulation
 
 __all__ = ["ScenarioResult", "designed_energy_rate", "run_loop", "run_paper_scenario", "main"]

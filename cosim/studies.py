@@ -32,7 +32,6 @@ Everything that touches dask goes through :mod:`cosim.sweep`.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import math
 import sys
@@ -44,6 +43,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from fmu_plate.parameters import PhysicalPlate, PlateParameters
+from verification.closed_loop import closed_loop
 
 from .paper_scenario import designed_energy_rate
 from .sweep import (Case, CaseOptions, FmuBundle, case_metrics, local_client, map_parallel, run_sweep,
@@ -235,13 +235,13 @@ def flow_parameters(U: float) -> PlateParameters:
 def _flutter_point(task: dict) -> dict:
     """Open- and closed-loop spectra and kernel accuracy of one mode at one flow speed (a worker task)."""
     from fmu_controller.kernels import StateFeedbackDesign, solve_kernels
-    from fmu_controller.modal_sim import RiemannPlant
+    from verification.modal_sim import RiemannPlant
     from fmu_controller.observer import ModalObserver
     from fmu_controller.observer_kernels import ObserverDesign
     from fmu_controller.output_feedback import OutputFeedback
     from fmu_controller.riemann import RiemannModel
     from fmu_controller.state_feedback import StateFeedbackLaw
-    from fmu_controller.timoshenko import TimoshenkoFEM
+    from verification.timoshenko import TimoshenkoFEM
 
     U, n, delta, l = task["U"], task["n"], task["delta"], task["l"]
     t0 = time.perf_counter()
@@ -280,16 +280,16 @@ def _flutter_point(task: dict) -> dict:
         # the observer on the FMU's default grid (50 cells) against a finer plant (100 cells)
         obs50 = ModalObserver(p, n, ObserverDesign((l,) * 3), nx=OBS_NX)
         of50 = OutputFeedback.from_law(obs50, StateFeedbackLaw(sol, obs50.x))
-        ev = np.linalg.eigvals(of50.closed_loop(plant))
+        ev = np.linalg.eigvals(closed_loop(of50, plant))
         row["closed_rate_output_feedback"] = float(ev.real.max())
         ev_low = ev[np.abs(ev.imag) <= 0.3 * OBS_NX]
         row["closed_rate_output_feedback_resolved"] = float(ev_low.real.max()) if ev_low.size else nan
         row["observer_rate_nx25"] = float(-obs.spectrum().real.max())
         plant_m = RiemannPlant(RiemannModel(p, n), nx=25, input="physical")
-        ev = np.linalg.eigvals(of.closed_loop(plant_m))
+        ev = np.linalg.eigvals(closed_loop(of, plant_m))
         row["closed_rate_output_feedback_matched"] = float(ev.real.max())
         # the same on 50 cells: how much of the gap to the design is the grid's
-        ev = np.linalg.eigvals(of50.closed_loop(RiemannPlant(RiemannModel(p, n), nx=OBS_NX, input="physical")))
+        ev = np.linalg.eigvals(closed_loop(of50, RiemannPlant(RiemannModel(p, n), nx=OBS_NX, input="physical")))
         row["closed_rate_output_feedback_matched50"] = float(ev.real.max())
     except Exception as exc:  # noqa: BLE001 - beyond the limit the kernels or the loops fail: a row says so
         for k in ("kernel_residual", "kernel_scale", "kernel_rel_residual", "kernel_bc_rel",

@@ -9,7 +9,7 @@ and returns a flat metrics dict (:func:`case_metrics`), never the trajectories:
 ``status``                ``"ok"``, ``"diverged"`` or ``"error"``
 ``error``                 the error message ("" when none)
 ``decay_rate``            energy decay rate [1/s] fitted on ``[fit_t_start, fit_t_end]``
-                          (:func:`fmu_controller.decay.fit_decay_rate`; positive = decay)
+                          (:func:`verification.decay.fit_decay_rate`; positive = decay)
 ``fit_t_start/t_end``     the window actually used, and ``fit_efolds``, ``fit_points``
 ``early_decay_rate``      with ``options.early_fit``: the same on a second (earlier) window
 ``energy_0``              ``energy`` at t = 0
@@ -79,7 +79,7 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from fmu_controller.decay import fit_decay_rate
+from verification.decay import fit_decay_rate
 from fmu_plate.fmu_config import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS
 from .master import CosimError, CosimResult, CoSimulation, run_cosimulation
 

@@ -206,7 +206,7 @@ class _Grid:
 
 def _interp_vertical(g: _Grid, mcol: np.ndarray, y: np.ndarray):
     """Linear interpolation on the vertical grid line ``x = x_mcol`` at height y (<= x)."""
-    n, h = g.n, g.h
+    h = g.h
     k0 = np.floor(y / h + 1e-9).astype(int)
     k0 = np.clip(k0, 0, np.maximum(mcol - 1, 0))
     w1 = np.clip((y - k0 * h) / h, 0.0, 1.0)

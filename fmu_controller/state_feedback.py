@@ -24,7 +24,6 @@ and be only first order.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 
 import numpy as np
 

@@ -79,7 +79,7 @@ from .initial import (
     smooth_initial_fields,
 )
 from .parameters import ParameterError, PlateParameters
-from .fmu_config import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS
+from .fmu_config import EDGE_MEASUREMENTS
 
 __all__ = [
     "PlateGrid",
@@ -948,7 +948,7 @@ class PlateModel:
         traces are the position rows applied to ``lam z``. One product per step
         for both edges, with half the memory of separate rate rows.
         """
-        n1, N = self._n1, self._N
+        n1 = self._n1
         at_node = np.array([0, n1, 2 * n1, n1 - 1, 2 * n1 - 1, 3 * n1 - 1])
         Cq = self._V_re[:, at_node, :]                      # (blocks, 6, 2 m): Re(c z) = Cq z.view(float)
         self._C_edgeT = np.ascontiguousarray(Cq.transpose(0, 2, 1))

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from fmu_controller.decay import fit_decay_rate
+from verification.decay import fit_decay_rate
 from cosim.paper_scenario import run_loop, run_paper_scenario
 
 T_FIT = 3.5 * math.sqrt(3.0)

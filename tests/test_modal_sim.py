@@ -9,7 +9,7 @@ import pytest
 import scipy.linalg as sla
 from numpy.polynomial import Polynomial as P
 
-from fmu_controller.modal_sim import (
+from verification.modal_sim import (
     RiemannPlant, cumulative_weights, paper_initial_riemann, paper_initial_state, upwind_derivative,
 )
 from fmu_controller.riemann import ModalFields, RiemannModel

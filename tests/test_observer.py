@@ -1,6 +1,6 @@
 """Boundary observer and output feedback of one mode, on the modal plant simulator.
 
-The plant is :class:`fmu_controller.modal_sim.RiemannPlant` (physical inputs)
+The plant is :class:`verification.modal_sim.RiemannPlant` (physical inputs)
 on the observer's grid and with the same differences, so the observer error
 obeys the discretized error system and the tests measure the design, not the
 difference of two discretizations (that one is reported by
@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from fmu_controller.kernels import StateFeedbackDesign, feedback_gains
-from fmu_controller.modal_sim import RiemannPlant, paper_initial_state
-from fmu_controller.observer import MeasurementError, ModalObserver, run_on_plant
+from verification.modal_sim import RiemannPlant, paper_initial_state
+from fmu_controller.observer import MeasurementError, ModalObserver
+from verification.estimation import run_on_plant
 from fmu_controller.observer_kernels import ObserverDesign
 from fmu_controller.output_feedback import OutputFeedback
 from fmu_controller.riemann import RiemannModel
@@ -21,6 +22,7 @@ from fmu_controller.state_feedback import StateFeedbackLaw
 from fmu_plate import PlateParameters
 from fmu_plate.fmu_config import EDGE_MEASUREMENTS
 from fmu_plate.parameters import ParameterError
+from verification.closed_loop import closed_loop_X
 
 P = PlateParameters()
 SE = math.sqrt(P.eps)
@@ -167,7 +169,7 @@ def _output_feedback(n, delta, l, cache, gains_cache, design_params=P):
 def test_output_feedback_decay(n, cache, gains_cache):
     """delta = (2, 2, 2), l = (20, 20, 20): after 3.5 sqrt(eps) every x_i decays at 2 within 10 %."""
     of = _output_feedback(n, (2.0, 2.0, 2.0), 20.0, cache, gains_cache)
-    t, X = of.closed_loop_X(_plant(n), 14.0)
+    t, X = closed_loop_X(of, _plant(n), 14.0)
     sel = t >= 3.5 * SE
     rates = [-np.polyfit(t[sel], np.log(np.abs(X[sel, i])), 1)[0] for i in range(3)]
     np.testing.assert_allclose(rates, 2.0, rtol=0.10)      # measured within 0.2 %
@@ -178,7 +180,7 @@ def test_sampled_loop_matches_continuous(cache, gains_cache):
     n, dt = 1, 0.002
     of = _output_feedback(n, (2.0, 2.0, 2.0), 20.0, cache, gains_cache)
     plant = _plant(n)
-    t_ref, X_ref = of.closed_loop_X(plant, 6.0, dt=0.2)
+    t_ref, X_ref = closed_loop_X(of, plant, 6.0, dt=0.2)
     of.observer.discretize(dt)
     of.observer.reset()
     s = paper_initial_state(plant.model, NX)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from fmu_controller.controller import plate_energy
-from fmu_controller.modal_sim import RiemannPlant, paper_initial_state
+from verification.modal_sim import RiemannPlant, paper_initial_state
 from fmu_controller.riemann import RiemannModel
 from fmu_plate import PlateParameters
 from fmu_plate.plate2d import PlateGrid, PlateModel

@@ -4,7 +4,6 @@ from __future__ import annotations
 import subprocess
 import sys
 import textwrap
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,7 +12,7 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
 from fmu_controller.controller import MEASUREMENTS, ControllerSettings, PlateControllerCore
-from fmu_controller.modal_sim import RiemannPlant, paper_initial_state
+from verification.modal_sim import RiemannPlant, paper_initial_state
 from fmu_controller.projection import StationTransform
 from fmu_controller.riemann import RiemannModel
 from fmu_plate import PlateParameters

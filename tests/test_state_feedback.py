@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from fmu_controller.kernels import StateFeedbackDesign, solve_kernels
-from fmu_controller.modal_sim import RiemannPlant, paper_initial_state
+from verification.modal_sim import RiemannPlant, paper_initial_state
 from fmu_controller.riemann import RiemannModel
-from fmu_controller.decay import fit_decay_rate
+from verification.decay import fit_decay_rate
 from fmu_controller.state_feedback import BacksteppingTransform, StateFeedbackLaw, functional_weights
 from fmu_plate import ParameterError, PlateParameters
 

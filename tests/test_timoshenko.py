@@ -1,17 +1,17 @@
 """The physical Timoshenko FEM, and its agreement with the Riemann-form simulator (issue 2, item 2).
 
 Two independent discretizations of one mode: Galerkin FEM of the physical equations
-(``fmu_controller.timoshenko``) and upwind finite differences of the Riemann form
-(``fmu_controller.modal_sim``, physical inputs). Their open-loop spectra and their
+(``verification.timoshenko``) and upwind finite differences of the Riemann form
+(``verification.modal_sim``, physical inputs). Their open-loop spectra and their
 trajectories must agree.
 """
 import numpy as np
 import pytest
 from scipy.sparse.linalg import eigs
 
-from fmu_controller.modal_sim import RiemannPlant, paper_initial_riemann, paper_initial_state
+from verification.modal_sim import RiemannPlant, paper_initial_riemann, paper_initial_state
 from fmu_controller.riemann import ModalFields, RiemannModel
-from fmu_controller.timoshenko import TimoshenkoFEM
+from verification.timoshenko import TimoshenkoFEM
 from fmu_plate import PlateParameters
 
 PARAMS = PlateParameters()

@@ -1,6 +1,6 @@
 """Closed-loop spectra of one mode: the output feedback on a modal plant it does not model exactly.
 
-The plant is :class:`fmu_controller.modal_sim.RiemannPlant` with physical inputs on a
+The plant is :class:`verification.modal_sim.RiemannPlant` with physical inputs on a
 grid of ``plant_nx`` cells, the controller an :class:`~fmu_controller.output_feedback.OutputFeedback`
 on an observer of ``observer_nx`` cells. With ``plant_nx > observer_nx`` the plant
 carries content the observer does not resolve: the robustness test of
@@ -14,13 +14,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from fmu_controller.kernels import StateFeedbackDesign, feedback_gains
-from fmu_controller.modal_sim import RiemannPlant
+from verification.modal_sim import RiemannPlant
 from fmu_controller.observer import ModalObserver
 from fmu_controller.observer_kernels import ObserverDesign
 from fmu_controller.output_feedback import OutputFeedback
 from fmu_controller.riemann import RiemannModel
 from fmu_controller.state_feedback import StateFeedbackLaw
 from fmu_plate.parameters import PlateParameters
+from verification.closed_loop import closed_loop, plant_measurement
 
 __all__ = ["SpectrumCase", "closed_loop_abscissa", "output_feedback"]
 
@@ -77,7 +78,7 @@ def closed_loop_abscissa(case: SpectrumCase, params: PlateParameters | None = No
     params = PlateParameters() if params is None else params
     of = output_feedback(params, case, cache_dir)
     plant = RiemannPlant(RiemannModel(params, case.n), nx=case.plant_nx, input="physical")
-    ev = np.linalg.eigvals(of.closed_loop(plant))
+    ev = np.linalg.eigvals(closed_loop(of, plant))
     k = int(np.argmax(ev.real))
     return float(ev[k].real), float(abs(ev[k].imag))
 
@@ -94,7 +95,7 @@ def sampled_closed_loop(of: OutputFeedback, plant: RiemannPlant, dt: float) -> n
     if ob.dt is None or abs(ob.dt - dt) > 1e-15:
         ob.discretize(dt, ob.hold)
         of._build_step()
-    Cy, Dy = of._plant_measurement(plant)
+    Cy, Dy = plant_measurement(of, plant)
     Phi, Gam = plant._propagator(dt)
     npl, no, nm = plant.n_state, ob.n_state, ob.n_meas
     ip, io, iy, iu = (slice(0, npl), slice(npl, npl + no), slice(npl + no, npl + no + nm),

@@ -10,7 +10,7 @@ initial state, 60 cells per mode), 100 steps of 1 ms.
 """
 import sys, numpy as np
 from fmu_controller.controller import ControllerSettings, PlateControllerCore
-from fmu_controller.modal_sim import RiemannPlant, paper_initial_state
+from verification.modal_sim import RiemannPlant, paper_initial_state
 from fmu_controller.projection import StationTransform
 from fmu_controller.riemann import RiemannModel
 from fmu_plate import PlateParameters

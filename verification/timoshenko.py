@@ -1,6 +1,6 @@
 """Galerkin finite elements for the physical 1-D Timoshenko system of one mode.
 
-An independent check of :mod:`fmu_controller.modal_sim`: it discretizes the physical
+An independent check of :mod:`verification.modal_sim`: it discretizes the physical
 equations (``eq_1dwave``..``eq_1dw``, see the docstring of :mod:`fmu_controller.riemann`)::
 
     eps w_tt = w_xx - alpha_x - k^2 w + k beta + theta w_t + xi w_x
@@ -35,7 +35,7 @@ from numpy.polynomial import legendre
 
 from fmu_plate.parameters import PlateParameters, check_mode
 
-from .riemann import ModalFields
+from fmu_controller.riemann import ModalFields
 
 __all__ = ["TimoshenkoFEM", "FEMResult"]
 
