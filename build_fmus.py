@@ -6,9 +6,10 @@ Usage::
 
 Each FMU is staged in a temporary folder that holds the slave script, the
 ``build_config.json`` beside it (read by the slave through
-:func:`fmu_plate.fmu_config.load_build_config`) and copies of the project
-packages ``fmu_plate`` and ``fmu_controller`` without ``__pycache__``. Both FMUs
-bundle identical copies of both packages (pythonfmu issue 228: FMUs loaded in
+:func:`fmu_common.contract.load_build_config`) and copies of the project
+packages ``fmu_common``, ``fmu_plate`` and ``fmu_controller`` without ``__pycache__``
+(not ``verification``, ``cosim`` or the benchmarks). Both FMUs
+bundle identical copies of the three packages (pythonfmu issue 228: FMUs loaded in
 one process share ``sys.modules``). pythonfmu's builder runs in a fresh Python
 process whose working directory is the staging folder, so the FMU is built
 from, and instantiated with, exactly the files it carries. Before that, the
@@ -24,7 +25,7 @@ On Linux, when a C compiler (``gcc`` or ``cc``) is found, the FMU's entry librar
 ``binaries/linux64/<name>.so`` is the shim ``shim/fmi2_shim.c`` compiled here: it
 loads the libpython of the building interpreter (recorded at build time) with
 ``RTLD_GLOBAL``, then pythonfmu's library, renamed ``<name>.pythonfmu.so``, and
-forwards the FMI calls, with the status channel of :mod:`fmu_plate.fmi_guard`
+forwards the FMI calls, with the status channel of :mod:`fmu_common.fmi_guard`
 (``docs/fmi_hardening.md``). Without a compiler the build keeps pythonfmu's
 library as the entry and says so on stderr; a host that is not Python then needs
 ``LD_PRELOAD``, and refusals are ``fmi2Fatal``.
@@ -68,7 +69,7 @@ __all__ = [
 
 REPO = Path(__file__).resolve().parent
 #: Project packages bundled, identical, into every FMU.
-PACKAGES: tuple[str, ...] = ("fmu_plate", "fmu_controller")
+PACKAGES: tuple[str, ...] = ("fmu_common", "fmu_plate", "fmu_controller")
 #: Default output folder: ``dist/`` of the source tree (or of the working directory
 #: when this module is installed without its source tree).
 DEFAULT_OUT = REPO / "dist" if (REPO / "pyproject.toml").is_file() else Path("dist")
@@ -453,7 +454,7 @@ def build_fmu(
         When pythonfmu fails, the slave imports a module that is not available at
         run time, or the result does not pass ``fmpy.validation.validate_fmu``.
     """
-    from fmu_plate.fmu_config import BuildConfig
+    from fmu_common.contract import BuildConfig
 
     script = Path(script).resolve()
     if not script.is_file():

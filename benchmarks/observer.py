@@ -52,7 +52,7 @@ from fmu_controller.output_feedback import OutputFeedback  # noqa: E402
 from fmu_controller.riemann import RiemannModel  # noqa: E402
 from verification.decay import fit_decay_rate  # noqa: E402
 from fmu_controller.state_feedback import StateFeedbackLaw  # noqa: E402
-from fmu_plate import PlateParameters  # noqa: E402
+from fmu_common import PlateParameters  # noqa: E402
 from verification.closed_loop import closed_loop as closed_loop_matrix, closed_loop_X  # noqa: E402
 
 VARIANTS = {

@@ -34,8 +34,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "tests"))
 
-from fmu_plate.parameters import PlateParameters  # noqa: E402
-from fmu_plate.fmu_config import EDGE_MEASUREMENTS  # noqa: E402
+from fmu_common.parameters import PlateParameters  # noqa: E402
+from fmu_common.contract import EDGE_MEASUREMENTS  # noqa: E402
 from fmu_plate.plate2d import PlateGrid, PlateModel  # noqa: E402
 
 EDGE = EDGE_MEASUREMENTS

@@ -54,7 +54,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from fmu_plate.initial import IC_FILTER_CUTOFF  # noqa: E402
-from fmu_plate.parameters import PlateParameters  # noqa: E402
+from fmu_common.parameters import PlateParameters  # noqa: E402
 from fmu_plate.plate2d import PlateGrid, PlateModel, PlateState  # noqa: E402
 
 PAPER = PlateParameters()

@@ -34,7 +34,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from fmu_plate.parameters import PlateParameters  # noqa: E402
+from fmu_common.parameters import PlateParameters  # noqa: E402
 from fmu_controller.kernels import StateFeedbackDesign, feedback_gains  # noqa: E402
 from verification.modal_sim import RiemannPlant  # noqa: E402
 from fmu_controller.observer import ModalObserver  # noqa: E402

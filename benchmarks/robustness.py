@@ -37,7 +37,7 @@ sys.path.insert(0, str(REPO))
 
 from cosim.paper_scenario import FIT_END, designed_energy_rate  # noqa: E402
 from cosim.sweep import Case, CaseOptions, FmuBundle, local_client, map_parallel, run_sweep  # noqa: E402
-from fmu_plate.parameters import PlateParameters  # noqa: E402
+from fmu_common.parameters import PlateParameters  # noqa: E402
 from verification.spectra import SpectrumCase, closed_loop_abscissa  # noqa: E402
 
 PAPER = PlateParameters()

@@ -32,7 +32,7 @@ from verification.modal_sim import RiemannPlant, paper_initial_state  # noqa: E4
 from fmu_controller.riemann import RiemannModel  # noqa: E402
 from verification.decay import fit_decay_rate  # noqa: E402
 from fmu_controller.state_feedback import BacksteppingTransform, StateFeedbackLaw  # noqa: E402
-from fmu_plate import PlateParameters  # noqa: E402
+from fmu_common import PlateParameters  # noqa: E402
 
 
 def run_case(params, n, delta, dx, nx, dt, cache_dir):

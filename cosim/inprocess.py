@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fmu_controller.controller import ControllerSettings, PlateControllerCore
-from fmu_plate.parameters import PlateParameters
+from fmu_common.parameters import PlateParameters
 from fmu_plate.plate2d import PlateGrid, PlateModel
 
 __all__ = ["InProcessResult", "run_inprocess"]

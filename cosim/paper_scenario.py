@@ -28,7 +28,7 @@ from typing import Sequence
 
 import numpy as np
 
-from fmu_plate import PlateParameters
+from fmu_common import PlateParameters
 
 from . import figures
 from verification.decay import DecayFit, fit_decay_rate

@@ -100,7 +100,7 @@ for _prefix, _uri in _NS.items():
     ET.register_namespace(_prefix, _uri)
 
 #: The paper's simulation set (docs/model.md, section 2.1), per FMU. The model parameters are
-#: the defaults of :class:`fmu_plate.parameters.PlateParameters`, which are the paper's.
+#: the defaults of :class:`fmu_common.parameters.PlateParameters`, which are the paper's.
 _PAPER_DESIGN: dict[str, Any] = {"N": 3, "delta1": 5.0, "delta2": 5.0, "delta3": 5.0,
                                  "l1": 5.0, "l2": 5.0, "l3": 5.0, "control_enabled": True}
 _PAPER_PLANT_NUMERICS: dict[str, Any] = {"ic_scale": 1.0, "dt_max": 1e-3, "damping": 0.0}
@@ -217,7 +217,7 @@ def paper_parameter_set(plant_md, controller_md,
     SspError
         For an override that names no parameter of either FMU, or an invalid value.
     """
-    from fmu_plate.parameters import PlateParameters
+    from fmu_common.parameters import PlateParameters
 
     paper = PlateParameters()
     model = {name: float(getattr(paper, name)) for name in _MODEL_PARAMETERS}

@@ -12,7 +12,7 @@ the headline numbers). ``docs/studies/README.md`` explains the tables.
    measured energy decay rate against :func:`cosim.paper_scenario.designed_energy_rate`
    ``2 min(delta, l/sqrt(eps), l/sqrt(mu1), l/sqrt(mu2))``, and the peak loads.
 2. **flutter** -- the flow speed ``U`` of Table 2 scaled, ``theta ~ U``, ``xi ~ U^2``
-   (:class:`fmu_plate.parameters.PhysicalPlate`): open-loop growth rate per mode
+   (:class:`fmu_common.parameters.PhysicalPlate`): open-loop growth rate per mode
    n = 0..3 (Timoshenko FEM of the mode, the Riemann modal model, and the 2-D plate),
    the kernels' residuals and Riemann weights, the closed-loop spectral abscissa
    (state feedback and observer-based output feedback on the modal model), the
@@ -42,7 +42,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from fmu_plate.parameters import PhysicalPlate, PlateParameters
+from fmu_common.parameters import PhysicalPlate, PlateParameters
 from verification.closed_loop import closed_loop
 
 from .paper_scenario import designed_energy_rate

@@ -80,7 +80,7 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 import numpy as np
 
 from verification.decay import fit_decay_rate
-from fmu_plate.fmu_config import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS
+from fmu_common.contract import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS
 from .master import CosimError, CosimResult, CoSimulation, run_cosimulation
 
 __all__ = [

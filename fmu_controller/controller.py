@@ -33,8 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fmu_plate.parameters import ParameterError, PlateParameters
-from fmu_plate.fmu_config import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS
+from fmu_common.parameters import ParameterError, PlateParameters
+from fmu_common.contract import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS
 
 from .kernels import StateFeedbackDesign, feedback_gains
 from .observer import MeasurementError, ModalObserver

@@ -59,7 +59,7 @@ import numpy as np
 
 from fmu_controller.cache import cache_key, cached_arrays, default_cache_dir
 from fmu_controller.riemann import RiemannModel
-from fmu_plate.parameters import ParameterError, PlateParameters, check_mode, check_positive
+from fmu_common.parameters import ParameterError, PlateParameters, check_mode, check_positive
 
 __all__ = [
     "SOLVER_VERSION",

@@ -38,7 +38,7 @@ from typing import Literal
 import numpy as np
 import scipy.linalg as sla
 
-from fmu_plate.parameters import ParameterError, PlateParameters, check_mode
+from fmu_common.parameters import ParameterError, PlateParameters, check_mode
 
 from .grid_ops import cumulative_weights, upwind_derivative
 from .observer_kernels import ObserverDesign, ObserverKernels, observer_kernels, x1_condition

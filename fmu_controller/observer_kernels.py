@@ -59,7 +59,7 @@ from typing import Callable
 import numpy as np
 import scipy.sparse as sp
 
-from fmu_plate.parameters import ParameterError, PlateParameters, check_mode, check_positive
+from fmu_common.parameters import ParameterError, PlateParameters, check_mode, check_positive
 
 from .cache import cache_key, cached_arrays, default_cache_dir
 from .riemann import RiemannModel

@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from fmu_plate.parameters import ParameterError
+from fmu_common.parameters import ParameterError
 
 from .observer import ModalObserver
 

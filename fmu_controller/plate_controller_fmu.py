@@ -21,9 +21,9 @@ outgoing wave at x = 1 with the loads it last output (the ones the plant held
 while it sampled them, for a Gauss-Seidel master); with ``collocated = false``
 it is the paper's design and ignores them (they are still checked for NaN/Inf).
 
-Host calls go through :func:`fmu_plate.fmi_guard.guarded` (refusals are
+Host calls go through :func:`fmu_common.fmi_guard.guarded` (refusals are
 statuses, no reference cycle); the FMU state is serialized as plain arrays by
-:mod:`fmu_plate.state_bytes` (``docs/fmi_hardening.md``).
+:mod:`fmu_common.state_bytes` (``docs/fmi_hardening.md``).
 """
 from __future__ import annotations
 
@@ -35,48 +35,20 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variab
 from pythonfmu.enums import Fmi2Status
 
 from fmu_controller.controller import MEASUREMENTS, ControllerSettings, MeasurementError, PlateControllerCore
-from fmu_plate import state_bytes
-from fmu_plate.fmi_guard import HostError, deserialize_state, guarded, serialize_state, vr_index
-from fmu_plate.fmu_config import ACTUATED_EDGE_MEASUREMENTS, load_build_config
-from fmu_plate.parameters import PlateParameters
+from fmu_common import state_bytes
+from fmu_common.fmi_guard import HostError, deserialize_state, guarded, serialize_state, vr_index
+from fmu_common.contract import EXCHANGED, LOADS, PLATE_PARAMETER_DOC, load_build_config
+from fmu_common.parameters import PlateParameters
 
 _CONFIG = load_build_config(__file__)
 NS = _CONFIG.stations
 NXF = _CONFIG.field_rows
 
-_MEAS_DOC = {
-    "w": "transverse displacement w(t, 0, y_j) at the free edge [dimensionless, length/chord]",
-    "w_t": "velocity w_t(t, 0, y_j) [1/s, dimensionless length]",
-    "w_x": "slope w_x(t, 0, y_j) [dimensionless]",
-    "alpha": "bending rotation alpha(t, 0, y_j) [rad]",
-    "alpha_t": "rotation rate alpha_t(t, 0, y_j) [rad/s]",
-    "alpha_x": "curvature alpha_x(t, 0, y_j) [rad per chord]",
-    "beta": "twisting rotation beta(t, 0, y_j) [rad]",
-    "beta_t": "rotation rate beta_t(t, 0, y_j) [rad/s]",
-    "beta_x": "beta_x(t, 0, y_j) [rad per chord]",
-    "act_w": "transverse displacement w(t, 1, y_j) at the actuated edge [dimensionless, length/chord]; "
-             "read by no design (for completeness of the edge state)",
-    "act_w_t": "velocity w_t(t, 1, y_j) at the actuated edge [1/s, dimensionless length]; collocated design",
-    "act_alpha": "bending rotation alpha(t, 1, y_j) at the actuated edge [rad]; collocated design",
-    "act_alpha_t": "rotation rate alpha_t(t, 1, y_j) at the actuated edge [rad/s]; collocated design",
-    "act_beta": "twisting rotation beta(t, 1, y_j) at the actuated edge [rad]; read by no design (for "
-                "completeness of the edge state)",
-    "act_beta_t": "rotation rate beta_t(t, 1, y_j) at the actuated edge [rad/s]; collocated design",
-}
-assert tuple(_MEAS_DOC) == MEASUREMENTS and MEASUREMENTS[-6:] == ACTUATED_EDGE_MEASUREMENTS
-_PLATE_DOC = {
-    "eps": "design model: eps = rho h/(k'G h), translational inertia over shear stiffness [dimensionless]",
-    "mu1": "design model: mu1 = rho I1, rotary inertia of alpha [dimensionless]",
-    "mu2": "design model: mu2 = rho I2, rotary inertia of beta [dimensionless]",
-    "a": "design model: a = rho h, mass per area; a/eps = k'G h [dimensionless]",
-    "theta": "design model: piston-theory anti-damping rho_f U/(M k'G h) [dimensionless]",
-    "xi": "design model: piston-theory stiffness rho_f U^2/(M k'G h) [dimensionless]",
-    "L": "design model: span over chord, plate is (0,1) x (0,L) [dimensionless]",
-}
+_PLATE_DOC = {name: f"design model: {doc}" for name, doc in PLATE_PARAMETER_DOC.items()}
 
 
 def _shift(index: slice | np.ndarray, offset: int) -> slice | np.ndarray:
-    """``index`` (from :func:`fmu_plate.fmi_guard.vr_index`) moved down by ``offset``."""
+    """``index`` (from :func:`fmu_common.fmi_guard.vr_index`) moved down by ``offset``."""
     return slice(index.start - offset, index.stop - offset) if isinstance(index, slice) else index - offset
 
 
@@ -84,7 +56,7 @@ def _shift(index: slice | np.ndarray, offset: int) -> slice | np.ndarray:
 class PlateController(Fmi2Slave):
     """Observer-based backstepping boundary controller of the 2-D plate (Huang & Wang)."""
 
-    #: Bounds checked when the host sets a parameter (fmu_plate.fmi_guard): beyond them the
+    #: Bounds checked when the host sets a parameter (fmu_common.fmi_guard): beyond them the
     #: kernels would take hours or overflow. Everything else (signs, ordering, N <= Ns - 2) is
     #: checked by ControllerSettings at initialization, with its own messages.
     HOST_LIMITS = {**{name: (None, 1e6) for name in ("eps", "mu1", "mu2", "a", "L", "theta", "xi")},
@@ -162,18 +134,15 @@ class PlateController(Fmi2Slave):
             for j in range(NS):
                 self.register_variable(Real(
                     f"{name}[{j + 1}]", causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
-                    start=0.0, description=f"{_MEAS_DOC[name]}, station j={j + 1} of {NS}, y_j=(j-1)L/{NS - 1}",
+                    start=0.0, description=EXCHANGED[name].description(j + 1, NS),
                     getter=lambda k=k, j=j: float(self._meas[k, j]),
                     setter=lambda v, k=k, j=j: self._set_meas(k, j, v)), nested=False)
         self._vr_loads0 = len(self.vars)
-        load_doc = ("shear force U1(t, 1, y_j) at the actuated edge [dimensionless, scaled by E*I*/L1*^2]",
-                    "bending moment U2(t, 1, y_j) at the actuated edge [dimensionless, scaled by E*I*/L1*]",
-                    "twisting moment U3(t, 1, y_j) at the actuated edge [dimensionless, scaled by E*I*/L1*]")
         out = dict(causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                    initial=Fmi2Initial.calculated)
-        for c in range(3):
+        for c, fam in enumerate(LOADS):
             for j in range(NS):
-                self.register_variable(Real(f"U{c + 1}[{j + 1}]", description=f"{load_doc[c]}, station j={j + 1}",
+                self.register_variable(Real(f"{fam}[{j + 1}]", description=EXCHANGED[fam].description(j + 1, NS),
                                             getter=lambda c=c, j=j: float(self._loads[c, j]), **out),
                                        nested=False)
         self._vr_diag0 = len(self.vars)

@@ -27,7 +27,7 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.linalg.blas import dtrmv as _trmv
 
-from fmu_plate.parameters import ParameterError
+from fmu_common.parameters import ParameterError
 
 from .cache import cache_key, cached_arrays
 

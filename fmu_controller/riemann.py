@@ -37,7 +37,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
 
-from fmu_plate.parameters import PlateParameters, check_mode
+from fmu_common.parameters import PlateParameters, check_mode
 
 __all__ = ["RiemannModel", "ModalFields"]
 

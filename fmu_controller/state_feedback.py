@@ -29,7 +29,7 @@ import numpy as np
 
 from fmu_controller.kernels import FeedbackGains, Jump, KernelSolution
 from fmu_controller.riemann import RiemannModel
-from fmu_plate.parameters import ParameterError
+from fmu_common.parameters import ParameterError
 
 __all__ = ["StateFeedbackLaw", "BacksteppingTransform", "functional_weights", "interpolation_matrix"]
 

@@ -5,7 +5,7 @@ initialization and maps inputs and outputs onto :class:`fmu_plate.plate2d.PlateM
 where all numerics live.
 
 Variables (FMI structured names, 1-based; ``Ns`` stations and ``Nxf`` field rows
-are fixed at build time by ``build_config.json``, see :mod:`fmu_plate.fmu_config`):
+are fixed at build time by ``build_config.json``, see :mod:`fmu_common.contract`):
 
 - inputs ``U1[j]``, ``U2[j]``, ``U3[j]``: boundary loads at (1, y_j), piecewise
   linear in y between stations ``y_j = (j-1) L/(Ns-1)``;
@@ -31,8 +31,8 @@ the whole field), so read ``energy`` at output intervals rather than every step.
 
 The slave module name differs from the controller's (pythonfmu issue 228: FMUs in
 one process share ``sys.modules``). The FMI entry points are wrapped by
-:func:`fmu_plate.fmi_guard.guarded` (refusals are statuses, no reference cycle) and
-the FMU state is serialized by :mod:`fmu_plate.state_bytes` (``docs/fmi_hardening.md``).
+:func:`fmu_common.fmi_guard.guarded` (refusals are statuses, no reference cycle) and
+the FMU state is serialized by :mod:`fmu_common.state_bytes` (``docs/fmi_hardening.md``).
 """
 from __future__ import annotations
 
@@ -44,11 +44,12 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variab
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
-from fmu_plate import state_bytes
-from fmu_plate.fmi_guard import HostError, deserialize_state, guarded, serialize_state, vr_index
-from fmu_plate.fmu_config import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS, field_x_grid, load_build_config
+from fmu_common import state_bytes
+from fmu_common.fmi_guard import HostError, deserialize_state, guarded, serialize_state, vr_index
+from fmu_common.contract import (ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS, EXCHANGED, LOADS, PLATE_PARAMETER_DOC,
+                                 field_x_grid, load_build_config)
 from fmu_plate.initial import IC_FILTER_CUTOFF, SMOOTH_AMPLITUDE, InitialStateSpec
-from fmu_plate.parameters import ParameterError, PlateParameters
+from fmu_common.parameters import ParameterError, PlateParameters
 from fmu_plate.plate2d import (
     PlateError,
     PlateGrid,
@@ -66,16 +67,7 @@ _DEFAULT_IC = InitialStateSpec()
 
 #: Real parameters: name -> (default, description).
 REAL_PARAMETERS: dict[str, tuple[float, str]] = {
-    "eps": (_DEFAULT_PARAMS.eps, "translational inertia over shear stiffness rho h/(k'Gh); "
-            "transverse wave speed 1/sqrt(eps) (dimensionless)"),
-    "mu1": (_DEFAULT_PARAMS.mu1, "rotary inertia rho I1 of alpha; wave speed 1/sqrt(mu1) (dimensionless)"),
-    "mu2": (_DEFAULT_PARAMS.mu2, "rotary inertia rho I2 of beta; wave speed 1/sqrt(mu2) (dimensionless)"),
-    "a": (_DEFAULT_PARAMS.a, "mass per area rho h; a/eps = k'Gh is the shear stiffness (dimensionless)"),
-    "theta": (_DEFAULT_PARAMS.theta, "piston-theory anti-damping coefficient rho_f U/(M k'Gh), >= 0 "
-              "(dimensionless)"),
-    "xi": (_DEFAULT_PARAMS.xi, "piston-theory stiffness coefficient rho_f U^2/(M k'Gh), >= 0 "
-           "(dimensionless)"),
-    "L": (_DEFAULT_PARAMS.L, "span over chord; the plate is (0,1) x (0,L) (dimensionless)"),
+    **{name: (getattr(_DEFAULT_PARAMS, name), doc) for name, doc in PLATE_PARAMETER_DOC.items()},
     "damping": (0.0, "Kelvin-Voigt structural damping: adds damping*K to the velocity matrix; a mode "
                 "of frequency omega decays at about damping*omega^2/2 (s, >= 0; 0 = the paper's plate)"),
     "ic_scale": (_DEFAULT_IC.scale, "scale of the initial state: the paper's modal state (w, alpha: n=1..3, "
@@ -103,36 +95,6 @@ BOOLEAN_PARAMETERS: dict[str, tuple[bool, str]] = {
                   "(docs/plate_initial_state.md); false keeps the sampled state (Boolean)"),
 }
 
-#: Free-edge outputs: name -> description (without station suffix).
-EDGE_OUTPUTS: dict[str, str] = {
-    "w": "deflection w at the free edge (0, y_j) (dimensionless)",
-    "w_t": "deflection rate w_t at (0, y_j) (1/s)",
-    "w_x": "slope w_x at (0, y_j), = alpha by the free-edge condition (dimensionless)",
-    "alpha": "rotation alpha at (0, y_j) (rad)",
-    "alpha_t": "rotation rate alpha_t at (0, y_j) (rad/s)",
-    "alpha_x": "alpha_x at (0, y_j), = 0 by the free-edge condition (rad)",
-    "beta": "rotation beta at (0, y_j) (rad)",
-    "beta_t": "rotation rate beta_t at (0, y_j) (rad/s)",
-    "beta_x": "beta_x at (0, y_j), = -alpha_y by the free-edge condition (rad)",
-}
-
-#: Actuated-edge outputs: name -> description (without station suffix).
-ACTUATED_OUTPUTS: dict[str, str] = dict(zip(ACTUATED_EDGE_MEASUREMENTS, (
-    "deflection w at the actuated edge (1, y_j) (dimensionless)",
-    "deflection rate w_t at the actuated edge (1, y_j) (1/s)",
-    "rotation alpha at the actuated edge (1, y_j) (rad)",
-    "rotation rate alpha_t at the actuated edge (1, y_j) (rad/s)",
-    "rotation beta at the actuated edge (1, y_j) (rad)",
-    "rotation rate beta_t at the actuated edge (1, y_j) (rad/s)",
-)))
-assert tuple(EDGE_OUTPUTS) == EDGE_MEASUREMENTS and len(ACTUATED_OUTPUTS) == 6  # the FMUs' contract
-
-_INPUT_DESC = {
-    "U1": "shear force U1 at the actuated edge (1, y_j); w_x = alpha + U1 eps/a there (dimensionless)",
-    "U2": "bending moment U2 at (1, y_j); alpha_x = U2 there (dimensionless)",
-    "U3": "twisting moment U3 at (1, y_j); beta_x = -alpha_y + U3 there (dimensionless)",
-}
-
 # value kinds of the real buffer (_ACT: actuated edge)
 _PAR, _IN, _EDGE, _ENERGY, _FIELD, _ACT = range(6)
 #: Most internal sub-steps one doStep may take: a host's huge step is refused, not run for hours.
@@ -151,7 +113,7 @@ class ElasticPlate(Fmi2Slave):
     # No step size: a host's longer communication steps are split internally into
     # dt_max sub-steps, so the accuracy does not depend on the host's choice.
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0)
-    #: Bounds checked when the host sets a parameter (fmu_plate.fmi_guard): beyond them an
+    #: Bounds checked when the host sets a parameter (fmu_common.fmi_guard): beyond them an
     #: initialization would take hours or the memory of the machine.
     HOST_LIMITS = {"nx": (1, 64), "x_order": (1, 6), "ny_per_station": (1, 16), "dt_max": (1e-7, 1.0)}
 
@@ -185,19 +147,17 @@ class ElasticPlate(Fmi2Slave):
                                    nested=False)
             self._kind.append(-1)
             self._values.append(0.0)
-        for fam in ("U1", "U2", "U3"):
+        for fam in LOADS:
             for j in range(1, NS + 1):
-                self._add(Real(f"{fam}[{j}]", description=f"{_INPUT_DESC[fam]}; station j = {j}",
+                self._add(Real(f"{fam}[{j}]", description=EXCHANGED[fam].description(j, NS),
                                causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
                                initial=Fmi2Initial.exact), _IN, 0.0)
         out = dict(causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                    initial=Fmi2Initial.calculated)
-        for fam, desc in EDGE_OUTPUTS.items():
-            for j in range(1, NS + 1):
-                self._add(Real(f"{fam}[{j}]", description=f"{desc}; station j = {j}", **out), _EDGE)
-        for fam, desc in ACTUATED_OUTPUTS.items():
-            for j in range(1, NS + 1):
-                self._add(Real(f"{fam}[{j}]", description=f"{desc}; station j = {j}", **out), _ACT)
+        for fams, kind in ((EDGE_MEASUREMENTS, _EDGE), (ACTUATED_EDGE_MEASUREMENTS, _ACT)):
+            for fam in fams:
+                for j in range(1, NS + 1):
+                    self._add(Real(f"{fam}[{j}]", description=EXCHANGED[fam].description(j, NS), **out), kind)
         self._add(Real("energy", description="Omega_a of Corollary 1: |w|_H1^2+|alpha|_H1^2+|beta|_H1^2"
                        "+|w_t|^2+|alpha_t|^2+|beta_t|^2 over the plate, H1 = L2 plus gradient "
                        "(dimensionless; not conserved by the dynamics)", **out), _ENERGY)

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .parameters import ParameterError, PlateParameters, check_finite, check_mode
+from fmu_common.parameters import ParameterError, PlateParameters, check_finite, check_mode
 
 __all__ = [
     "ModalInitialValues",

@@ -78,8 +78,8 @@ from .initial import (
     paper_modal_initial_state,
     smooth_initial_fields,
 )
-from .parameters import ParameterError, PlateParameters
-from .fmu_config import EDGE_MEASUREMENTS
+from fmu_common.parameters import ParameterError, PlateParameters
+from fmu_common.contract import EDGE_MEASUREMENTS
 
 __all__ = [
     "PlateGrid",
@@ -1286,8 +1286,8 @@ class PlateModel:
     @_blas_single
     def edge_measurements(self, state: PlateState) -> np.ndarray:
         """Both edges' measurements (15, Ns), in the controller's input order:
-        :data:`fmu_plate.fmu_config.EDGE_MEASUREMENTS` at (0, y_j), then
-        :data:`~fmu_plate.fmu_config.ACTUATED_EDGE_MEASUREMENTS` at (1, y_j)."""
+        :data:`fmu_common.contract.EDGE_MEASUREMENTS` at (0, y_j), then
+        :data:`~fmu_common.contract.ACTUATED_EDGE_MEASUREMENTS` at (1, y_j)."""
         return self._edges(state)
 
     @_blas_single
@@ -1300,10 +1300,10 @@ class PlateModel:
         Returns
         -------
         free : ndarray, (9, Ns)
-            At (0, y_j), in :data:`fmu_plate.fmu_config.EDGE_MEASUREMENTS` order
+            At (0, y_j), in :data:`fmu_common.contract.EDGE_MEASUREMENTS` order
             (as :meth:`edge_output_array`).
         actuated : ndarray, (6, Ns)
-            At (1, y_j), in :data:`fmu_plate.fmu_config.ACTUATED_EDGE_MEASUREMENTS`
+            At (1, y_j), in :data:`fmu_common.contract.ACTUATED_EDGE_MEASUREMENTS`
             order (as :meth:`actuated_edge_output_array`).
         """
         out = self._edges(state)
@@ -1319,7 +1319,7 @@ class PlateModel:
         """The actuated-edge measurements as an array (6, Ns).
 
         w, w_t, alpha, alpha_t (sine space in y), beta, beta_t (cosine space) at
-        (1, y_j), in :data:`fmu_plate.fmu_config.ACTUATED_EDGE_MEASUREMENTS` order
+        (1, y_j), in :data:`fmu_common.contract.ACTUATED_EDGE_MEASUREMENTS` order
         (the FMU's ``act_<name>[j]``). Both edges at once: :meth:`edge_output_arrays`.
         """
         return self._edges(state)[9:]

@@ -23,7 +23,7 @@
  *     got (or already freed) is refused with fmi2Error instead of being used;
  *  6. before the state (de)serialization calls, which pythonfmu makes on the
  *     slave class, makes an empty fmi2SetString on the instance, so that the slave
- *     knows whose call it is (fmu_plate.fmi_guard.last_caller).
+ *     knows whose call it is (fmu_common.fmi_guard.last_caller).
  *
  * docs/fmi_hardening.md describes the measurements behind this design.
  * Build: gcc -std=c99 -O2 -shared -fPIC -o <id>.so fmi2_shim.c -ldl -lpthread

@@ -208,7 +208,7 @@ def test_both_fmus_with_refusals_exit_cleanly_in_the_c_host(project_fmus, host, 
 @pytest.mark.parametrize("name", ["ElasticPlate", "PlateController"])
 def test_instantiation_keeps_the_slave_module_references(name, project_fmus):
     """pythonfmu's findClass releases the slave module's dict once per fmi2Instantiate; the guard adds
-    one reference per construction (fmu_plate.fmi_guard), so the count cannot fall below what is owned."""
+    one reference per construction (fmu_common.fmi_guard), so the count cannot fall below what is owned."""
     fmu = project_fmus[name]
     md = read_model_description(str(fmu))
     unzip = extract(str(fmu))

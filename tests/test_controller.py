@@ -8,7 +8,7 @@ from fmu_controller.observer_kernels import ObserverDesign
 from fmu_controller.output_feedback import OutputFeedback
 from fmu_controller.kernels import StateFeedbackDesign, feedback_gains
 from fmu_controller.state_feedback import StateFeedbackLaw
-from fmu_plate import ParameterError, PlateParameters
+from fmu_common import ParameterError, PlateParameters
 
 FAST = dict(N=2, stations=9, observer_nx=16, kernel_dx=0.04, delta=(2.0, 2.0, 2.0), l=(20.0, 20.0, 20.0))
 #: Rows of MEASUREMENTS that are sine series in y (w, alpha and their rates, at both edges).

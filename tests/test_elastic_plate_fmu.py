@@ -33,9 +33,9 @@ from fmpy.validation import validate_fmu
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from conftest_plate import build_elastic_plate_fmu  # noqa: E402
-from fmu_plate.fmu_config import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS  # noqa: E402
+from fmu_common.contract import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS  # noqa: E402
 from fmu_plate.initial import IC_FILTER_CUTOFF  # noqa: E402
-from fmu_plate.parameters import PlateParameters  # noqa: E402
+from fmu_common.parameters import PlateParameters  # noqa: E402
 from fmu_plate.plate2d import PlateGrid, PlateModel  # noqa: E402
 
 NS = 37
@@ -180,7 +180,7 @@ def test_variables_follow_the_contract(fmu_path, md):
     for sv in root.iter("ScalarVariable"):
         assert {"causality", "variability", "initial"} <= set(sv.attrib), sv.get("name")
         desc = sv.get("description", "")
-        assert "(" in desc and len(desc) > 20, sv.get("name")  # meaning plus units in parentheses
+        assert ("(" in desc or "[" in desc) and len(desc) > 20, sv.get("name")  # meaning plus units
 
 
 # --------------------------------------------------------------------------- running it

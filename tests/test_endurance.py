@@ -3,7 +3,7 @@
 - 50 cycles of load, instantiate, initialize, 100 steps, getReal, terminate, free
   in this process, resident memory growth <= 20 MB without ``gc.collect()``, every
   cycle reproducing the first bit for bit. The slaves' variable accessors hold the
-  slave weakly (:mod:`fmu_plate.fmi_guard`), so a freed instance is released by
+  slave weakly (:mod:`fmu_common.fmi_guard`), so a freed instance is released by
   reference counting, as a host that is not Python needs (``benchmarks/endurance.py``
   runs 500 cycles; ``docs/fmi_hardening.md``, "Leak").
 - FMU state: a closed-loop run saved at t = 5 s, run on, restored (as the FMU

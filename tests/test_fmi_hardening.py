@@ -1,6 +1,6 @@
 """Hardening against hosts (issue 12): state bytes run no code, refusals are errors, not fatal.
 
-- :mod:`fmu_plate.state_bytes` alone: round trip, and every kind of damage refused.
+- :mod:`fmu_common.state_bytes` alone: round trip, and every kind of damage refused.
 - Through fmpy, both FMUs: a pickle payload as state runs no code; truncated, random
   and foreign states and wrong calls (doStep before initialization, zero, negative or
   NaN steps, a fixed parameter after initialization, unknown value references, wrong
@@ -30,7 +30,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
 import fmu_logging
-from fmu_plate import state_bytes as sb
+from fmu_common import state_bytes as sb
 
 REPO = Path(__file__).resolve().parents[1]
 COARSE_PLANT = {"nx": 4, "ny_per_station": 1}

@@ -19,7 +19,7 @@ from fmu_controller.kernels import (
 )
 from fmu_controller.riemann import RiemannModel
 from fmu_controller.state_feedback import BacksteppingTransform
-from fmu_plate import ParameterError, PlateParameters
+from fmu_common import ParameterError, PlateParameters
 
 PAPER = PlateParameters()
 OTHER = PlateParameters(eps=2.5, mu1=1.1, mu2=0.3, a=0.7, theta=0.4, xi=1.3, L=4.0)

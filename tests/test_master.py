@@ -400,7 +400,7 @@ def test_project_fmus_build_validate_connect_by_name_and_skip_rebuild(tmp_path, 
                        controller_start_values={"control_enabled": False, "delta1": 2.0})
     to_controller = sim._links["plant"]["Real"]
     to_plant = sim._links["controller"]["Real"]
-    # nine free-edge and six actuated-edge families (fmu_plate.fmu_config)
+    # nine free-edge and six actuated-edge families (fmu_common.contract)
     assert len(to_controller) == 15 * 37 and {"w[1]", "beta_x[37]", "alpha_t[5]", "act_w_t[1]",
                                               "act_beta_t[37]"} <= set(to_controller)
     assert sorted(to_plant) == sorted(f"U{i}[{j}]" for i in (1, 2, 3) for j in range(1, 38))

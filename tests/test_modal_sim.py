@@ -13,7 +13,7 @@ from verification.modal_sim import (
     RiemannPlant, cumulative_weights, paper_initial_riemann, paper_initial_state, upwind_derivative,
 )
 from fmu_controller.riemann import ModalFields, RiemannModel
-from fmu_plate import PlateParameters
+from fmu_common import PlateParameters
 
 PARAMS = PlateParameters()
 

@@ -19,9 +19,9 @@ from fmu_controller.observer_kernels import ObserverDesign
 from fmu_controller.output_feedback import OutputFeedback
 from fmu_controller.riemann import RiemannModel
 from fmu_controller.state_feedback import StateFeedbackLaw
-from fmu_plate import PlateParameters
-from fmu_plate.fmu_config import EDGE_MEASUREMENTS
-from fmu_plate.parameters import ParameterError
+from fmu_common import PlateParameters
+from fmu_common.contract import EDGE_MEASUREMENTS
+from fmu_common.parameters import ParameterError
 from verification.closed_loop import closed_loop_X
 
 P = PlateParameters()

@@ -13,8 +13,8 @@ from fmu_controller.observer_kernels import (
     x1_condition,
 )
 from fmu_controller.riemann import RiemannModel
-from fmu_plate import PlateParameters
-from fmu_plate.parameters import ParameterError
+from fmu_common import PlateParameters
+from fmu_common.parameters import ParameterError
 
 P = PlateParameters()
 

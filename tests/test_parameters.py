@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from fmu_plate import ParameterError, PhysicalPlate, PlateParameters, check_mode
+from fmu_common import ParameterError, PhysicalPlate, PlateParameters, check_mode
 
 
 def test_defaults_are_the_papers_simulation_set():

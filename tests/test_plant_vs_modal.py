@@ -12,7 +12,7 @@ import pytest
 from fmu_controller.controller import plate_energy
 from verification.modal_sim import RiemannPlant, paper_initial_state
 from fmu_controller.riemann import RiemannModel
-from fmu_plate import PlateParameters
+from fmu_common import PlateParameters
 from fmu_plate.plate2d import PlateGrid, PlateModel
 
 P = PlateParameters()

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from fmu_plate.fmu_config import ACTUATED_EDGE_MEASUREMENTS
+from fmu_common.contract import ACTUATED_EDGE_MEASUREMENTS
 from fmu_plate.initial import (
     IC_FILTER_CUTOFF,
     InitialStateSpec,
@@ -14,7 +14,7 @@ from fmu_plate.initial import (
     paper_modal_initial_state,
     smooth_initial_fields,
 )
-from fmu_plate.parameters import ParameterError, PlateParameters
+from fmu_common.parameters import ParameterError, PlateParameters
 from fmu_plate.plate2d import (
     PlateBlowUpError,
     PlateGrid,

@@ -15,7 +15,7 @@ from fmu_controller.controller import MEASUREMENTS, ControllerSettings, PlateCon
 from verification.modal_sim import RiemannPlant, paper_initial_state
 from fmu_controller.projection import StationTransform
 from fmu_controller.riemann import RiemannModel
-from fmu_plate import PlateParameters
+from fmu_common import PlateParameters
 
 NS = 37
 # a cheap design so that cold kernel caches stay fast in CI

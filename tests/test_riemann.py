@@ -10,7 +10,7 @@ import pytest
 from numpy.polynomial import Polynomial as P
 
 from fmu_controller.riemann import ModalFields, RiemannModel
-from fmu_plate import PlateParameters
+from fmu_common import PlateParameters
 
 PARAMS = [
     PlateParameters(),

@@ -15,7 +15,7 @@ from verification.modal_sim import RiemannPlant, paper_initial_state
 from fmu_controller.riemann import RiemannModel
 from verification.decay import fit_decay_rate
 from fmu_controller.state_feedback import BacksteppingTransform, StateFeedbackLaw, functional_weights
-from fmu_plate import ParameterError, PlateParameters
+from fmu_common import ParameterError, PlateParameters
 
 PAPER = PlateParameters()
 

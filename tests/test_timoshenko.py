@@ -12,7 +12,7 @@ from scipy.sparse.linalg import eigs
 from verification.modal_sim import RiemannPlant, paper_initial_riemann, paper_initial_state
 from fmu_controller.riemann import ModalFields, RiemannModel
 from verification.timoshenko import TimoshenkoFEM
-from fmu_plate import PlateParameters
+from fmu_common import PlateParameters
 
 PARAMS = PlateParameters()
 

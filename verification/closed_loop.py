@@ -5,7 +5,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from fmu_controller.output_feedback import OutputFeedback
-from fmu_plate.parameters import ParameterError
+from fmu_common.parameters import ParameterError
 from verification.modal_sim import paper_initial_state
 
 __all__ = ["closed_loop", "closed_loop_X", "plant_measurement"]

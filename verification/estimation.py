@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fmu_controller.observer import ModalObserver
-from fmu_plate.parameters import ParameterError
+from fmu_common.parameters import ParameterError
 
 __all__ = ["EstimationRun", "run_on_plant"]
 

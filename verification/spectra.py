@@ -20,7 +20,7 @@ from fmu_controller.observer_kernels import ObserverDesign
 from fmu_controller.output_feedback import OutputFeedback
 from fmu_controller.riemann import RiemannModel
 from fmu_controller.state_feedback import StateFeedbackLaw
-from fmu_plate.parameters import PlateParameters
+from fmu_common.parameters import PlateParameters
 from verification.closed_loop import closed_loop, plant_measurement
 
 __all__ = ["SpectrumCase", "closed_loop_abscissa", "output_feedback"]

@@ -33,7 +33,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.polynomial import legendre
 
-from fmu_plate.parameters import PlateParameters, check_mode
+from fmu_common.parameters import PlateParameters, check_mode
 
 from fmu_controller.riemann import ModalFields
 

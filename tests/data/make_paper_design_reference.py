@@ -13,7 +13,7 @@ from fmu_controller.controller import ControllerSettings, PlateControllerCore
 from verification.modal_sim import RiemannPlant, paper_initial_state
 from fmu_controller.projection import StationTransform
 from fmu_controller.riemann import RiemannModel
-from fmu_plate import PlateParameters
+from fmu_common import PlateParameters
 NS=37
 p = PlateParameters()
 tr = StationTransform(NS, p.L, 3)

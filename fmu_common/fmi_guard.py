@@ -44,7 +44,7 @@ import numpy as np
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-from fmu_plate import state_bytes
+from fmu_common import state_bytes
 
 __all__ = ["HostError", "guarded", "last_caller", "refuse_static", "status_channel", "vr_index"]
 
@@ -396,9 +396,9 @@ def _check_set_entry(slave: Any, vrs: Any, values: Any, *, kind: str) -> None:
 
 
 def serialize_state(state: Any) -> bytes:
-    """``fmi2SerializeFMUstate`` of a slave: the plain-array layout of :mod:`fmu_plate.state_bytes`.
+    """``fmi2SerializeFMUstate`` of a slave: the plain-array layout of :mod:`fmu_common.state_bytes`.
 
-    Anything but a :class:`fmu_plate.state_bytes.FmuState` is refused (:func:`refuse_static`).
+    Anything but a :class:`fmu_common.state_bytes.FmuState` is refused (:func:`refuse_static`).
     """
     if not isinstance(state, state_bytes.FmuState):
         return refuse_static("fmi2SerializeFMUstate", HostError(f"{state!r} is not an FMU state"), b"")

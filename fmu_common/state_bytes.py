@@ -20,7 +20,7 @@ Layout, version 1 (all integers little-endian)::
     56+H    P     the arrays, in header order, C order, dtype "<f8" or "<c16"
     56+H+P  32    SHA-256 of bytes 0 .. 56+H+P
 
-Both FMUs bundle this module (the controller as ``fmu_plate.state_bytes``).
+Both FMUs bundle this module (the controller as ``fmu_common.state_bytes``).
 """
 from __future__ import annotations
 
