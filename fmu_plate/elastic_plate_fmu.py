@@ -36,7 +36,6 @@ the FMU state is serialized by :mod:`fmu_common.state_bytes` (``docs/fmi_hardeni
 """
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -209,13 +208,7 @@ class ElasticPlate(Fmi2Slave):
         try:
             params = PlateParameters(**{k: values[k] for k in ("eps", "mu1", "mu2", "a", "theta", "xi", "L")})
             grid = PlateGrid(nx=self.nx, x_order=self.x_order, ny_per_station=self.ny_per_station, stations=NS)
-            for name in ("damping", "ic_scale", "dt_max"):
-                if not math.isfinite(values[name]):
-                    raise ParameterError(f"{name} = {values[name]!r} must be finite")
-            if values["damping"] < 0.0:
-                raise ParameterError(f"damping = {values['damping']!r} must be >= 0")
-            if values["dt_max"] <= 0.0:
-                raise ParameterError(f"dt_max = {values['dt_max']!r} must be > 0")
+            # damping and dt_max are checked by PlateModel, ic_scale by InitialStateSpec (once each)
             spec = InitialStateSpec(scale=values["ic_scale"], smooth=self.ic_smooth,
                                     filter_cutoff=IC_FILTER_CUTOFF if self.ic_filter else None)
             model = PlateModel(params, grid, damping=values["damping"], dt_max=values["dt_max"])

@@ -96,8 +96,8 @@ Measured (paper parameters, tests/test_modal_sim.py and tests/test_timoshenko.py
   delta = (5, 5, 5)): sigma falls to 7e-5 of its initial size after 1.2 sqrt(eps) at
   nx = 100 and 8e-6 at nx = 200, fitted X rates within 0.3 %; first-order upwind at 400
   cells leaves 2.5e-3 and fits 1.4 instead of 5 for x3 (docs/oracles.md, section 6).
-* Cost (2 cores, shared): build 0.03 / 0.1 / 0.6 s at nx = 100 / 200 / 400; the expm of a
-  step 0.1 / 0.6 / 12 s; one step 0.15 / 0.5 / 2-18 ms. Prefer nx <= 200 for simulation.
+* Cost: the build is O(nx^2) and the expm of a step O(nx^3) (``benchmarks/observer.py``
+  times them); prefer nx <= 200 for simulation.
 """
 from __future__ import annotations
 
@@ -110,6 +110,7 @@ import scipy.linalg as sla
 
 from fmu_controller.grid_ops import cumulative_weights, upwind_derivative
 from fmu_controller.riemann import ModalFields, RiemannModel
+from fmu_plate.initial import ModalInitialValues
 
 __all__ = [
     "RiemannPlant",
@@ -125,12 +126,17 @@ InputKind = Literal["riemann", "physical"]
 # initial state of the paper
 # --------------------------------------------------------------------------------------
 def paper_initial_riemann(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The paper's initial values (docs/model.md, section 2.1) on ``x``: ``Z, Y = 0.01 sin(pi x)``, X."""
+    """The paper's initial values (docs/model.md, section 2.1) on ``x``: ``Z, Y = A sin(pi x)``, X.
+
+    The values are :class:`fmu_plate.initial.ModalInitialValues`' (the plate's own
+    initial state is built from the same record).
+    """
+    v = ModalInitialValues()
     x = np.asarray(x, dtype=float)
-    prof = 0.01 * np.sin(np.pi * x)
+    prof = v.riemann_amplitude * np.sin(np.pi * x)
     Z = np.tile(prof, (3, 1))
     Y = np.tile(prof, (3, 1))
-    X = np.array([0.01, 0.02, 0.01])
+    X = np.array([v.x1, v.x2, v.x3])
     return Z, Y, X
 
 
