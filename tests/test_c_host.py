@@ -36,8 +36,8 @@ STEPS, STEP = 100, 1e-3
 #: A coarse plant grid (Integer parameters, set by the host with -i): a cheap initialization.
 COARSE_PLANT = {"nx": 4, "ny_per_station": 1}
 
-pytestmark = pytest.mark.skipif(sys.platform != "linux" or shutil.which("gcc") is None,
-                                reason="needs Linux and gcc")
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(sys.platform != "linux" or shutil.which("gcc") is None,
+                                reason="needs Linux and gcc")]
 
 
 def readme_preload_command() -> str:

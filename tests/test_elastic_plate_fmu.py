@@ -184,6 +184,7 @@ def test_variables_follow_the_contract(fmu_path, md):
 
 
 # --------------------------------------------------------------------------- running it
+@pytest.mark.slow
 def test_simulate_fmu_in_a_fresh_process(fmu_path, tmp_path):
     """Default parameters and grid, a working directory that holds only the FMU."""
     work = tmp_path / "run"

@@ -34,6 +34,7 @@ def damped(project_fmus):
                     controller=PAPER_DESIGN)
 
 
+@pytest.mark.slow
 def test_collocated_loop_on_the_undamped_plate_falls_by_1e4(robust):
     E = robust["energy"]
     assert robust.time[-1] == pytest.approx(10.0, abs=1e-9)
@@ -122,6 +123,7 @@ def test_open_loop_with_estimation_grows(project_fmus):
     assert np.max(np.abs(res.group("w_hat"))) > 0.0  # the observer runs
 
 
+@pytest.mark.slow
 def test_paper_scenario_writes_its_figures(project_fmus, tmp_path):
     fmu_dir = project_fmus["ElasticPlate"].parent
     res = run_paper_scenario(out_dir=tmp_path, fmu_dir=fmu_dir, stop=0.5, show_plot=False, damping=1e-3)

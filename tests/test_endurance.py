@@ -99,6 +99,7 @@ def _tail(sim: CoSimulation, t_from: float) -> tuple[np.ndarray, np.ndarray]:
     return res.time[keep], res.values[keep]
 
 
+@pytest.mark.slow
 def test_state_restore_and_deserialize_reproduce_bit_for_bit(project_fmus):
     plant, ctrl = project_fmus["ElasticPlate"], project_fmus["PlateController"]
     kw = dict(stop=5.5, step=1e-3, record_every=50, progress=False)  # every Real output of both FMUs

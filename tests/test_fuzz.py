@@ -12,6 +12,8 @@ import importlib.util
 import sys
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("fuzz_bench", REPO / "benchmarks" / "fuzz.py")
 bench = importlib.util.module_from_spec(_spec)
@@ -19,6 +21,7 @@ sys.modules[_spec.name] = bench
 _spec.loader.exec_module(bench)
 
 
+@pytest.mark.slow
 def test_random_call_sequences_do_not_crash_and_leave_the_process_usable(project_fmus):
     r = bench.fuzz(project_fmus, sequences=24, batch=12, timeout=300)
     assert r["sequences"] == 24, r

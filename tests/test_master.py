@@ -370,6 +370,7 @@ _SCRIPTS = {spec.name: spec.script for spec in build_fmus.FMUS}
 
 @pytest.mark.skipif(not all(p.is_file() for p in _SCRIPTS.values()),
                     reason="a slave script of the project is not written yet")
+@pytest.mark.slow
 def test_project_fmus_build_validate_connect_by_name_and_skip_rebuild(tmp_path, capsys):
     from fmpy import read_model_description
     from fmpy.validation import validate_fmu

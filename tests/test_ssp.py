@@ -115,6 +115,7 @@ def test_overrides_and_refusals(project_fmus, mds, tmp_path):
 
 
 # ----------------------------------------------------------------------------- fmpy's runner
+@pytest.mark.slow
 def test_fmpy_runs_the_ssd_parameter_set_and_reproduces_the_master(project_fmus, open_ssp):
     res = simulate_with_fmpy(open_ssp)
     np.testing.assert_allclose(res["time"], np.arange(1, 51) * 1e-3, rtol=0, atol=1e-15)
@@ -129,6 +130,7 @@ def test_fmpy_runs_the_ssd_parameter_set_and_reproduces_the_master(project_fmus,
     assert res[f"{PLANT}.energy"][0] > 0
 
 
+@pytest.mark.slow
 def test_fmpy_raw_runner_mishandles_the_binding(project_fmus, open_ssp):
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import read_ssd
@@ -146,6 +148,7 @@ def test_fmpy_raw_runner_mishandles_the_binding(project_fmus, open_ssp):
     assert 3.0 < raw[0] / bound[0] < 5.0  # energy is quadratic in the state: about 4 for ic_scale 1 vs 0.5
 
 
+@pytest.mark.slow
 def test_fmpy_closed_loop_energy_matches_master(project_fmus, tmp_path):
     ssp = write_ssp(tmp_path / "paper.ssp", project_fmus["ElasticPlate"], project_fmus["PlateController"],
                     stop=0.3, step=1e-3)

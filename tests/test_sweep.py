@@ -52,6 +52,7 @@ def _direct(case: Case, fmus: dict) -> dict:
     return case_metrics(case, res)
 
 
+@pytest.mark.slow
 def test_two_workers_reproduce_direct_runs(fmus):
     cases = _cases()
     rows = run_sweep(cases, fmus, n_workers=2, progress=False)
@@ -79,6 +80,7 @@ def test_two_workers_reproduce_direct_runs(fmus):
     assert plain["mode0_amp0"] == pytest.approx(0.01, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_a_failing_case_becomes_a_row(fmus):
     bad = Case("bad", controller={"no_such_parameter": 1.0}, stop=0.01)
     row = run_case(bad, fmus)

@@ -116,6 +116,7 @@ def test_open_loop_spectra_match(n):
         assert 0 < g_f < PARAMS.theta / PARAMS.eps
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [0, 1, 3])
 def test_trajectories_match_from_a_smooth_state(n):
     m = RiemannModel(PARAMS, n)
@@ -133,6 +134,7 @@ def test_trajectories_match_from_a_smooth_state(n):
     assert np.all(np.log2(errs[0] / errs[1]) > 3.5)  # observed order 4.3-4.5 here (scheme order 5)
 
 
+@pytest.mark.slow
 def test_trajectories_match_with_physical_loads():
     """Same loads U(t) on both: checks the load signs and the physical input conversion."""
     n = 1
@@ -151,6 +153,7 @@ def test_trajectories_match_with_physical_loads():
     np.testing.assert_allclose(r.energy, rf.energy, rtol=5e-4)
 
 
+@pytest.mark.slow
 def test_trajectories_match_from_the_papers_state():
     """Fronts (the paper's state breaks Y(0) = C Z(0) + D X): first-order agreement."""
     n = 1
