@@ -22,12 +22,11 @@ are fixed at build time by ``build_config.json``, see :mod:`fmu_common.contract`
   (drop the grid's unresolved eigenmodes from the initial state,
   ``docs/plate_initial_state.md``).
 
-Initialization builds the discretization (3 to 4 s at the default grid, an
-eigen-decomposition per y-transform block). Outputs are computed on request and
-cached until the state changes: a step costs tens of microseconds, the outputs of each edge
-about as much (the actuated edge is computed only when one of its outputs is read), the field outputs
-about a hundred microseconds and the two energies a few milliseconds (they need
-the whole field), so read ``energy`` at output intervals rather than every step.
+Initialization builds the discretization (an eigen-decomposition per y-transform
+block). Outputs are computed on request and cached until the state changes: both
+edges' outputs come from one product, the field outputs cost more and the two
+energies most (they need the whole field; ``benchmarks/plant.py`` times them),
+so read ``energy`` at output intervals rather than every step.
 
 The slave module name differs from the controller's (pythonfmu issue 228: FMUs in
 one process share ``sys.modules``). The FMI entry points are wrapped by
