@@ -154,12 +154,12 @@ def timings(params, cache, gcache, nx=50, dt=1e-3, reps=20000):
     out = {}
     ts = []
     for _ in range(3):
-        ts.append(solve_observer_kernels(params, 1, nx=100).solve_time)
+        ts.append(solve_observer_kernels(params, 1, nx=100).solve_s)
     out["kernel_solve_s_nx100"] = float(np.median(ts))
-    out["kernel_solve_s_nx50"] = float(np.median([solve_observer_kernels(params, 1, nx=50).solve_time
+    out["kernel_solve_s_nx50"] = float(np.median([solve_observer_kernels(params, 1, nx=50).solve_s
                                                    for _ in range(3)]))
     sol = solve_observer_kernels(params, 3, nx=100)
-    out["kernel_residuals_n3_nx100"] = kernel_residuals(sol)
+    out["kernel_residuals_n3_nx100"] = kernel_residuals(sol).as_dict()
     t0 = time.perf_counter()
     obs = ModalObserver(params, 1, ObserverDesign(l=(20.0, 20.0, 20.0)), nx=nx, dt=dt, cache_dir=cache)
     out["observer_build_s"] = time.perf_counter() - t0

@@ -19,7 +19,8 @@ with ``Sigma L(x,x) + L(x,x) Sigma = -Gzy(x)``,
 ``K(x,0) Sigma - L(x,0) Sigma C = Phi(x) Sigma`` and
 ``Phi(0) = Sigma^-1 (-diag(delta) - A)`` (the paper's ``eq_ker`` has ``-n pi``
 in entry (3,2); the correct value is ``-n pi / L``). The derivation is in
-``docs/kernels.md``.
+``docs/kernels.md``; labels such as ``eq_bactr`` are the paper's equation labels
+(``docs/model.md``, which also lists the corrections in section 3).
 
 Numerical method
 ----------------
@@ -57,7 +58,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fmu_controller.cache import cache_key, cached_arrays, default_cache_dir
+from fmu_controller.cache import cached_arrays, default_cache_dir
+from fmu_controller.kernel_common import (Jump, KernelResidualsBase, KernelSolutionBase, centred_differences,
+                                          interior_nodes_away, jumps_from_array, jumps_to_array, kernel_cache_key,
+                                          max_abs, target_coupling)
 from fmu_controller.riemann import RiemannModel
 from fmu_plate.parameters import ParameterError, PlateParameters, check_mode, check_positive
 
@@ -107,20 +111,7 @@ class StateFeedbackDesign:
 
 
 @dataclass(frozen=True)
-class Jump:
-    """A jump of ``K_ij`` (0-based ``i > j``) across ``y = slope * x``.
-
-    ``value`` is ``K_ij(above) - K_ij(below)``, constant along the line.
-    """
-
-    i: int
-    j: int
-    slope: float
-    value: float
-
-
-@dataclass(frozen=True)
-class KernelResiduals:
+class KernelResiduals(KernelResidualsBase):
     """Residuals of the kernel equations, computed from the solution alone.
 
     PDE residuals use centred differences on the grid and trapezoidal
@@ -128,7 +119,12 @@ class KernelResiduals:
     stays at least two cells away from the lines ``y = (lambda_j/lambda_i) x``
     where the kernels jump or have kinks. Every value is a maximum of absolute
     values; ``scale`` is the largest kernel entry, for relative statements.
+    ``pde_max`` is the largest of ``pde_K``, ``pde_L``, ``ode_Phi``; ``bc_max``
+    of the boundary-condition and ``omega_definition`` residuals.
     """
+
+    _PDE_FIELDS = ("pde_K", "pde_L", "ode_Phi")
+    _BC_FIELDS = ("bc_L_diagonal", "bc_K_diagonal", "bc_y0", "bc_Phi0", "omega_definition")
 
     pde_K: float
     pde_L: float
@@ -143,26 +139,9 @@ class KernelResiduals:
     jumps_predicted: tuple[float, ...]
     scale: float
 
-    @property
-    def pde_max(self) -> float:
-        """Largest PDE/ODE residual (the 'kernel residual' of the benchmark)."""
-        return max(self.pde_K, self.pde_L, self.ode_Phi)
-
-    @property
-    def bc_max(self) -> float:
-        return max(self.bc_L_diagonal, self.bc_K_diagonal, self.bc_y0, self.bc_Phi0, self.omega_definition)
-
-    def as_dict(self) -> dict:
-        d = {k: getattr(self, k) for k in self.__dataclass_fields__}
-        d["jumps_measured"] = list(self.jumps_measured)
-        d["jumps_predicted"] = list(self.jumps_predicted)
-        d["pde_max"] = self.pde_max
-        d["bc_max"] = self.bc_max
-        return d
-
 
 @dataclass(frozen=True)
-class KernelSolution:
+class KernelSolution(KernelSolutionBase):
     """Kernels of one mode on the grid ``x_m = m/N``.
 
     Attributes
@@ -181,6 +160,8 @@ class KernelSolution:
     Omega : ndarray (N+1, 3, 3)
         Strictly upper triangular target coupling ``omega_ij(x)``.
     jumps : tuple of Jump
+        Jumps of ``K_ij`` (``i > j``) across ``y = slope x``; ``value`` is
+        ``K_ij`` above the line minus below.
     gain_K, gain_L : ndarray (N+1, 3, 3)
         ``K(1, y_k)``, ``L(1, y_k)``; ``gain_Kc`` is the continuous part.
     gain_Phi : ndarray (3, 3)
@@ -189,26 +170,17 @@ class KernelSolution:
         Wall time of the solve (without the residual evaluation).
     """
 
-    params: PlateParameters
-    n: int
     design: StateFeedbackDesign
-    x: np.ndarray
     Kc: np.ndarray
     L: np.ndarray
     Phi: np.ndarray
-    Omega: np.ndarray
-    jumps: tuple[Jump, ...]
     residuals: KernelResiduals
-    solve_s: float
     K: np.ndarray = field(repr=False)
 
     @property
     def N(self) -> int:
+        """Grid cells."""
         return self.x.size - 1
-
-    @property
-    def dx(self) -> float:
-        return 1.0 / self.N
 
     @property
     def gain_K(self) -> np.ndarray:
@@ -281,6 +253,7 @@ class FeedbackGains:
 
 # --------------------------------------------------------------------------- helpers
 def _validate(params: PlateParameters, n: object, design: StateFeedbackDesign, dx: float) -> tuple[int, int]:
+    """Checked ``(n, N)`` with ``N = ceil(1/dx)``; warns when the Riemann weights make the kernels inaccurate."""
     if not isinstance(params, PlateParameters):
         raise ParameterError(f"params = {params!r} must be a PlateParameters instance")
     if not isinstance(design, StateFeedbackDesign):
@@ -494,6 +467,7 @@ class _Setup:
         return (Phi @ self.Sig + L0 @ self.SigC) @ self.Sinv
 
     def jumps(self, Phi0: np.ndarray) -> tuple[Jump, ...]:
+        """Jumps of ``K_ij`` (``i > j``): the diagonal datum minus the ``y = 0`` datum at the origin."""
         K0 = self.K_y0(Phi0, self.Ldiag[0])
         out = []
         for i in range(3):
@@ -534,11 +508,6 @@ class _Setup:
 
 
 # --------------------------------------------------------------------------- the solver
-def _omega(S: _Setup, Kdd: np.ndarray, Gzz_x: np.ndarray) -> np.ndarray:
-    """``omega_ij = (lambda_i - lambda_j) K_ij(x,x) + Gzz_ij(x)`` for ``i < j``."""
-    return np.triu(S.ldif * Kdd + Gzz_x, 1)
-
-
 def _volterra_factors(F: np.ndarray, tol: float = 1e-12):
     """Write each entry of ``F[a, k, p, j]`` (all a, k) as ``f[a, p, j] g[k, p, j]`` if it is rank one.
 
@@ -563,89 +532,271 @@ def _volterra_factors(F: np.ndarray, tol: float = 1e-12):
     return f, g
 
 
-def _march(S: _Setup, Phi0: np.ndarray, jumps: tuple[Jump, ...], n_corr: int = 2):
-    N, h, lam, model = S.N, S.h, S.lam, S.model
-    JK, JL, JP = S.jump_integrals(jumps)
-    nl = len(jumps)
-    nq = 2 + nl                                # stacked per node: value, R, forcing coefficients
-    Kc = np.full((N + 1, N + 1, 3, 3), np.nan)
-    L = np.full_like(Kc, np.nan)
-    Phi = np.zeros((N + 1, 3, 3))
-    SK = np.zeros((N + 1, N + 1, 3, 3, nq))   # [Kc, RK, CK_1..] on the grid
-    SL = np.zeros_like(SK)
-    RP = np.zeros((N + 1, 3, 3))
-    Om = np.zeros((N + 1, 3, 3))
+class _LevelVolterra:
+    """Trapezoidal Volterra sums on one x-level, for the K and the L equations at once.
 
-    # Every K_ij, j < i, is continuous but kinked along its own characteristic through the origin
-    # (and K_21, K_32 also jump there; that part is in the jumps). The other kernels are kinked
-    # where they cross these lines. Interpolating across a kink costs O(h) at every crossing, so
-    # values ON the lines are carried as extra nodes ("line nodes") and no interpolation stencil
-    # crosses a line. Lines that coincide (special speed ratios) are merged.
-    slopes = []
-    for i in range(3):
-        for j in range(i):
-            sl = lam[j] / lam[i]
-            if all(abs(sl - o) > 1e-12 for o in slopes):
-                slopes.append(sl)
-    slopes = np.array(sorted(slopes))
-    nL = slopes.size
-    LK = np.zeros((N + 1, nL, 3, 3, nq))      # line nodes, same stacking
-    LLn = np.zeros_like(LK)
+    ``int_{y_k}^{x_m} K(x,s) F(s,y_k) + L(x,s) G(s,y_k) ds`` with ``(F, G)`` =
+    ``(F14, F24)`` (K equations) and ``(F15, F25)`` (L equations). When every
+    entry of ``F14..F25`` is separable (:func:`_volterra_factors`) the sums are
+    cumulative sums; otherwise a dense weighted product.
 
-    fac = [_volterra_factors(F) for F in (S.F14full, S.F24full, S.F15full, S.F25full)]
-    separable = all(x is not None for x in fac)
-    if separable:
-        # f_all[a, src, p, tgt, j], g_all[k, src, p, tgt, j]: src in (K, L) integrands,
-        # tgt in (K, L) equations: (K,K) = F14, (L,K) = F24, (K,L) = F15, (L,L) = F25
-        f_all = np.zeros((N + 1, 2, 3, 2, 3))
-        g_all = np.zeros_like(f_all)
-        for (src, tgt), (f, g) in zip([(0, 0), (1, 0), (0, 1), (1, 1)], fac):
-            f_all[:, src, :, tgt, :], g_all[:, src, :, tgt, :] = f, g
-    else:
-        big = np.zeros((N + 1, 2, 3, N + 1, 2, 3))
-        big[:, 0, :, :, 0, :] = S.F14.transpose(0, 2, 1, 3)
-        big[:, 1, :, :, 0, :] = S.F24.transpose(0, 2, 1, 3)
-        big[:, 0, :, :, 1, :] = S.F15.transpose(0, 2, 1, 3)
-        big[:, 1, :, :, 1, :] = S.F25.transpose(0, 2, 1, 3)
-        Fraw = big.reshape(6 * (N + 1), 6 * (N + 1)).copy()
-        wdiag = np.ones((N + 1, N + 1))
-        np.fill_diagonal(wdiag, 0.5)
-        Fw = Fraw * (h * np.repeat(np.repeat(wdiag, 6, axis=0), 6, axis=1))
+    Parameters
+    ----------
+    S : _Setup
+    """
 
-    def volterra(m: int, Kv: np.ndarray, Lv: np.ndarray):
-        """Trapezoidal ``int_{y_k}^{x_m} K(x,s) F(s,y_k) + L(x,s) G(s,y_k) ds`` for both equations."""
-        if separable:
+    def __init__(self, S: _Setup) -> None:
+        N, h = S.N, S.h
+        self.h = h
+        fac = [_volterra_factors(F) for F in (S.F14full, S.F24full, S.F15full, S.F25full)]
+        self.separable = all(x is not None for x in fac)
+        if self.separable:
+            # f_all[a, src, p, tgt, j], g_all[k, src, p, tgt, j]: src in (K, L) integrands,
+            # tgt in (K, L) equations: (K,K) = F14, (L,K) = F24, (K,L) = F15, (L,L) = F25
+            f_all = np.zeros((N + 1, 2, 3, 2, 3))
+            g_all = np.zeros_like(f_all)
+            for (src, tgt), (f, g) in zip([(0, 0), (1, 0), (0, 1), (1, 1)], fac):
+                f_all[:, src, :, tgt, :], g_all[:, src, :, tgt, :] = f, g
+            self.f_all, self.g_all = f_all, g_all
+        else:
+            big = np.zeros((N + 1, 2, 3, N + 1, 2, 3))
+            big[:, 0, :, :, 0, :] = S.F14.transpose(0, 2, 1, 3)
+            big[:, 1, :, :, 0, :] = S.F24.transpose(0, 2, 1, 3)
+            big[:, 0, :, :, 1, :] = S.F15.transpose(0, 2, 1, 3)
+            big[:, 1, :, :, 1, :] = S.F25.transpose(0, 2, 1, 3)
+            Fraw = big.reshape(6 * (N + 1), 6 * (N + 1)).copy()
+            wdiag = np.ones((N + 1, N + 1))
+            np.fill_diagonal(wdiag, 0.5)
+            self.Fraw = Fraw
+            self.Fw = Fraw * (h * np.repeat(np.repeat(wdiag, 6, axis=0), 6, axis=1))
+
+    def __call__(self, m: int, Kv: np.ndarray, Lv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The sums at the nodes ``k = 0..m`` of level m, for the K and the L equations.
+
+        Parameters
+        ----------
+        m : int
+            The level.
+        Kv, Lv : ndarray (m+1, 3, 3)
+            ``K(x_m, y_k)``, ``L(x_m, y_k)``.
+        """
+        h = self.h
+        if self.separable:
+            f_all, g_all = self.f_all, self.g_all
             V = np.stack([Kv, Lv], axis=2)                                   # (a, i, src, p)
             T = V[:, :, :, :, None, None] * f_all[:m + 1, None]               # (a, i, src, p, tgt, j)
             C = np.cumsum(T[::-1], axis=0)[::-1] - 0.5 * T - 0.5 * T[m][None]  # trapezoid over a >= k
             I = h * np.einsum("kisptj,ksptj->kitj", C, g_all[:m + 1])
             return I[:, :, 0], I[:, :, 1]
+        Fw, Fraw = self.Fw, self.Fraw
         n6 = 6 * (m + 1)
         V = np.concatenate([Kv, Lv], axis=2).transpose(1, 0, 2).reshape(3, n6)
         I = (V @ Fw[:n6, :n6]) - V[:, 6 * m:] @ (Fraw[6 * m:n6, :n6] * 0.5 * h)
         I = I.reshape(3, m + 1, 2, 3)
         return I[:, :, 0, :].transpose(1, 0, 2), I[:, :, 1, :].transpose(1, 0, 2)
 
-    def forcing(Gzz_y: np.ndarray, Gzy_y: np.ndarray, Om_m: np.ndarray):
+
+def _kink_slopes(lam: np.ndarray) -> np.ndarray:
+    """Slopes ``lambda_j / lambda_i`` (``j < i``) of the kink lines through the origin, sorted.
+
+    Every ``K_ij``, ``j < i``, is continuous but kinked along its own
+    characteristic through the origin (``K_21``, ``K_32`` also jump there;
+    that part is in the jumps), and the other kernels are kinked where they
+    cross these lines. Lines that coincide (special speed ratios) are merged.
+    """
+    slopes = []
+    for i in range(3):
+        for j in range(i):
+            sl = lam[j] / lam[i]
+            if all(abs(sl - o) > 1e-12 for o in slopes):
+                slopes.append(sl)
+    return np.array(sorted(slopes))
+
+
+def _pack(V: np.ndarray, R: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Stack per node ``[value, R, forcing coefficient 1, ...]`` on a new last axis."""
+    return np.concatenate([V[..., None], R[..., None], np.moveaxis(C, 0, -1)], axis=-1)
+
+
+class _StepGeometry:
+    """Where the characteristics of one x-step ``x_m -> x_{m+1}`` start, and what they cross.
+
+    The heads are the grid nodes of level ``m+1``, then its line nodes. For
+    every head and entry: the start of its characteristic (on level m, on
+    ``y = 0`` for ``K_ij``, ``j > i``, or on the diagonal for ``L``), its
+    length in t, the level-m data interpolated at the foot (one gather for K
+    and L), the crossings of the kink lines (:class:`_SplitTrapezoid`) and the
+    part above each jump line (:func:`_crossing_fraction`).
+
+    Parameters
+    ----------
+    mr : _Marcher
+        The march (its level-m data are read).
+    m : int
+        The level the step starts from.
+    """
+
+    def __init__(self, mr: _Marcher, m: int) -> None:
+        S, h, slopes = mr.S, mr.S.h, mr.slopes
+        m1 = m + 1
+        self.m, self.m1, self.ng = m, m1, m1 + 1
+        self.x0, self.x1 = m * h, m1 * h
+        # heads: the grid nodes of level m1, then the line nodes
+        self.kh = np.concatenate([np.arange(self.ng, dtype=float), slopes * m1])[:, None, None]
+        self.nH = self.kh.shape[0]
+        shp = (self.nH, 3, 3)
+        self.grid0 = np.zeros(shp, bool)
+        self.grid0[0] = True
+        self.diag = np.zeros(shp, bool)
+        self.diag[m1] = True
+        self._feet_K(mr)
+        self._feet_L(mr)
+        self._gather(mr)
+        Gd = S.model.Gzy(np.where(self.fromdg_L, self.xsL, self.x1))
+        # L(x*, x*) exactly
+        self.Ldg = -Gd[np.arange(self.nH)[:, None, None], mr.Ia, mr.Ja, mr.Ia, mr.Ja] / S.lsum
+        self._crossings(mr)
+        self.walls1 = _WallValues(m1, slopes * m1)
+        # Gzz, Gzy at the line heads (for their forcing coefficients)
+        yl = slopes * self.x1
+        self.Gzz_l, self.Gzy_l = S.model.Gzz(yl), S.model.Gzy(yl)
+
+    def _feet_K(self, mr: _Marcher) -> None:
+        """K: characteristics ``dx : dy = lam_i : lam_j``; starts on level m or on ``y = 0``."""
+        h, lam, kh, x0, rK = mr.S.h, mr.S.lam, self.kh, self.x0, mr.rK
+        self.tK = tK = kh - rK
+        self.fromy0_K = fromy0_K = (tK < -1e-12) & ~self.grid0        # meets y = 0 inside the step (j > i)
+        self.fromlvl_K = ~fromy0_K & ~self.grid0 & ~(self.diag & mr.lower)
+        self.dsK = np.where(fromy0_K, kh * h / lam[None, :], h / lam[:, None])
+        self.thK = thK = np.where(fromy0_K, 1.0 - kh / rK, 0.0)        # (x* - x_m)/h of the start on y = 0
+        self.xsK = np.where(fromy0_K, x0 + thK * h, x0)
+        self.ysK = np.where(fromy0_K, 0.0, np.maximum(tK, 0.0) * h)
+
+    def _feet_L(self, mr: _Marcher) -> None:
+        """L: characteristics ``dx : dy = lam_i : -lam_j``; starts on level m or on the diagonal."""
+        S, h, lam, kh, m, x0, x1 = mr.S, mr.S.h, mr.S.lam, self.kh, self.m, self.x0, self.x1
+        self.tL = tL = kh + mr.rK
+        self.fromdg_L = fromdg_L = (tL > m + 1e-12) & ~self.diag      # meets the diagonal inside the step
+        sL = (x1 - kh * h) / S.lsum
+        self.dsL = np.where(fromdg_L, sL, h / lam[:, None])
+        self.xsL = xsL = np.where(fromdg_L, x1 - lam[:, None] * sL, x0)
+        self.ysL = np.where(fromdg_L, xsL, np.minimum(tL, m) * h)
+        self.thL = np.where(fromdg_L, (xsL - x0) / h, 0.0)
+
+    def _gather(self, mr: _Marcher) -> None:
+        """Level-m data ``[value, R, C...]`` at the feet of K and L (one gather, 18 entries)."""
+        m, m1, nH, nL, nq = self.m, self.m1, self.nH, mr.slopes.size, mr.nq
+        SK, SL, LK, LLn = mr.SK, mr.SL, mr.LK, mr.LLn
+        segs0 = _segments(m, mr.slopes * m)
+        g = _segment_gather(np.concatenate([SK[m, :m1].reshape(m1, 9, nq), SL[m, :m1].reshape(m1, 9, nq)], axis=1),
+                            np.concatenate([LK[m].reshape(nL, 9, nq), LLn[m].reshape(nL, 9, nq)], axis=1), segs0,
+                            np.concatenate([np.maximum(self.tK, 0.0).reshape(nH, 9),
+                                            np.minimum(self.tL, float(m)).reshape(nH, 9)], axis=1))
+        self.gK = g[:, :9].reshape(nH, 3, 3, nq)
+        self.gL = g[:, 9:].reshape(nH, 3, 3, nq)
+
+    def _crossings(self, mr: _Marcher) -> None:
+        """Jump-line fractions and kink-line crossings of every step."""
+        slopes, jslopes, x1, h, x0 = mr.slopes, mr.jslopes, self.x1, mr.S.h, self.x0
+        xsK, ysK, xsL, ysL = self.xsK, self.ysK, self.xsL, self.ysL
+        # Heaviside level sets phi = y - s x (jump lines) at starts and heads
+        yh = np.broadcast_to(self.kh * h, (self.nH, 3, 3))
+        phiK0 = [ysK - sl * xsK for sl in jslopes]
+        phiH = [yh - sl * x1 for sl in jslopes]
+        phiL0 = [ysL - sl * xsL for sl in jslopes]
+        # crossings of the kink lines inside the step (only for starts on level m: a start on a
+        # boundary is next to the origin, where all lines meet)
+        self.tauK = tauK = _kink_crossings([ysK - sl * xsK for sl in slopes], [yh - sl * x1 for sl in slopes],
+                                           ~self.fromy0_K & self.fromlvl_K)
+        self.tauL = tauL = _kink_crossings([ysL - sl * xsL for sl in slopes], [yh - sl * x1 for sl in slopes],
+                                           ~self.fromdg_L & ~self.diag)
+        self.thcK = (xsK + tauK * (x1 - xsK) - x0) / h     # (x_c - x_m)/h at the crossings
+        self.thcL = (xsL + tauL * (x1 - xsL) - x0) / h
+        self.splitK, self.splitL = _SplitTrapezoid(tauK), _SplitTrapezoid(tauL)
+        self.frK = [_crossing_fraction(a, b) for a, b in zip(phiK0, phiH)]
+        self.frL = [_crossing_fraction(a, b) for a, b in zip(phiL0, phiH)]
+
+
+class _Marcher:
+    """The semi-Lagrangian march in x of ``K`` (continuous part), ``L`` and ``Phi``.
+
+    The method is the module docstring's (``docs/kernels.md``, section 2).
+    Per node the march stores ``[value, R, C_1..C_nl]``: the value, the
+    continuous right-hand side and the coefficients of the Heaviside sources
+    of every jump, on the grid nodes (``SK``, ``SL``) and on the line nodes
+    of the kink lines (``LK``, ``LLn``).
+
+    Parameters
+    ----------
+    S : _Setup
+    Phi0 : ndarray (3, 3)
+        ``Phi(0)``.
+    jumps : tuple of Jump
+    n_corr : int
+        Corrector sweeps per step.
+    """
+
+    def __init__(self, S: _Setup, Phi0: np.ndarray, jumps: tuple[Jump, ...], n_corr: int = 2) -> None:
+        N, lam = S.N, S.lam
+        self.S, self.Phi0, self.jumps, self.n_corr = S, Phi0, jumps, n_corr
+        self.JK, self.JL, self.JP = S.jump_integrals(jumps)
+        self.nl = len(jumps)
+        self.nq = nq = 2 + self.nl                     # stacked per node: value, R, forcing coefficients
+        self.Kc = np.full((N + 1, N + 1, 3, 3), np.nan)
+        self.L = np.full_like(self.Kc, np.nan)
+        self.Phi = np.zeros((N + 1, 3, 3))
+        self.SK = np.zeros((N + 1, N + 1, 3, 3, nq))   # [Kc, RK, CK_1..] on the grid
+        self.SL = np.zeros_like(self.SK)
+        self.RP = np.zeros((N + 1, 3, 3))
+        self.Om = np.zeros((N + 1, 3, 3))
+        # Interpolating across a kink costs O(h) at every crossing, so values ON the kink lines
+        # are carried as extra nodes ("line nodes") and no interpolation stencil crosses a line.
+        self.slopes = _kink_slopes(lam)
+        nL = self.slopes.size
+        self.LK = np.zeros((N + 1, nL, 3, 3, nq))      # line nodes, same stacking
+        self.LLn = np.zeros_like(self.LK)
+        self.volterra = _LevelVolterra(S)
+        self.rK = lam[None, :] / lam[:, None]          # |dy/dx| along the characteristics of K_ij and L_ij
+        self.lower = np.tril(np.ones((3, 3), bool), -1)
+        self.jump_sub = np.zeros((3, 3))
+        for jp in jumps:
+            self.jump_sub[jp.i, jp.j] += jp.value
+        self.jslopes = np.array([jp.slope for jp in jumps])
+        self.Ia, self.Ja = np.arange(3)[None, :, None], np.arange(3)[None, None, :]
+
+    def forcing(self, Gzz_y: np.ndarray, Gzy_y: np.ndarray, Om_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Coefficients of the Heaviside sources at points with the given ``Gzz(y)``, ``Gzy(y)``.
 
         Jump (p, q) adds J Gzz(y)[q, :] to row p of the K equations, J Gzy(y)[q, :] to row p of
         the L equations (from K Gzz, K Gzy), and -J omega_ip(x) to K_iq, i < p (from Omega K).
         """
-        ck = np.zeros((nl, Gzz_y.shape[0], 3, 3))
+        ck = np.zeros((self.nl, Gzz_y.shape[0], 3, 3))
         cl = np.zeros_like(ck)
-        for l, jp in enumerate(jumps):
+        for l, jp in enumerate(self.jumps):
             ck[l, :, jp.i, :] = jp.value * Gzz_y[:, jp.j, :]
             cl[l, :, jp.i, :] = jp.value * Gzy_y[:, jp.j, :]
             for i in range(jp.i):
                 ck[l, :, i, jp.j] -= jp.value * Om_m[i, jp.i]
         return ck, cl
 
-    def rhs(m: int, Kv: np.ndarray, Lv: np.ndarray, Ph: np.ndarray):
-        """Continuous right-hand sides on grid level m (nodes 0..m) and the forcing coefficients."""
+    def rhs(self, m: int, Kv: np.ndarray, Lv: np.ndarray, Ph: np.ndarray):
+        """Continuous right-hand sides on grid level m (nodes 0..m) and the forcing coefficients.
+
+        Returns
+        -------
+        Rk, Rl : ndarray (m+1, 3, 3)
+            Right-hand sides of the K and L equations.
+        Rp : ndarray (3, 3)
+            Right-hand side of ``Sigma Phi' = ...``.
+        ck, cl : ndarray (nl, m+1, 3, 3)
+            Heaviside forcing coefficients (:meth:`forcing`).
+        Om_m : ndarray (3, 3)
+            ``Omega(x_m)``.
+        """
+        S, h, JK, JL, JP = self.S, self.S.h, self.JK, self.JL, self.JP
         ks = np.arange(m + 1)
-        Om_m = _omega(S, Kv[m], S.Gzz[m])
-        IK, IL = volterra(m, Kv, Lv)
+        Om_m = target_coupling(S.ldif, Kv[m], S.Gzz[m], "upper")
+        IK, IL = self.volterra(m, Kv, Lv)
         Rk = Kv @ S.Gzz[ks] + Lv @ S.Gyz[ks] - np.einsum("ip,kpj->kij", Om_m, Kv) - S.F14[m, ks] + IK + JK[m, ks]
         Rl = Kv @ S.Gzy[ks] + Lv @ S.Gyy[ks] - np.einsum("ip,kpj->kij", Om_m, Lv) - S.F15[m, ks] + IL + JL[m, ks]
         wy = np.full(m + 1, h)
@@ -653,152 +804,134 @@ def _march(S: _Setup, Phi0: np.ndarray, jumps: tuple[Jump, ...], n_corr: int = 2
         if m == 0:
             wy[:] = 0.0
         Ix = np.einsum("k,kip,kpj->ij", wy, Kv, S.F13[ks]) + np.einsum("k,kip,kpj->ij", wy, Lv, S.F23[ks])
-        Rp = Ph @ model.A - S.F13[m] - Om_m @ Ph + Lv[0] @ S.SigD + Ix + JP[m]
-        ck, cl = forcing(S.Gzz[ks], S.Gzy[ks], Om_m)
+        Rp = Ph @ S.model.A - S.F13[m] - Om_m @ Ph + Lv[0] @ S.SigD + Ix + JP[m]
+        ck, cl = self.forcing(S.Gzz[ks], S.Gzy[ks], Om_m)
         return Rk, Rl, Rp, ck, cl, Om_m
 
-    def pack(V, R, C):
-        return np.concatenate([V[..., None], R[..., None], np.moveaxis(C, 0, -1)], axis=-1)
+    def start(self) -> None:
+        """Level 0 (the origin): ``Phi(0)``, ``L(0,0)``, ``K(0,0)`` from the y = 0 condition."""
+        S, Phi0, Kc, L, Phi = self.S, self.Phi0, self.Kc, self.L, self.Phi
+        Phi[0] = Phi0
+        L[0, 0] = S.Ldiag[0]
+        Kc[0, 0] = S.K_y0(Phi0, S.Ldiag[0])
+        Rk, Rl, Rp, ck, cl, self.Om[0] = self.rhs(0, Kc[0, :1], L[0, :1], Phi[0])
+        self.SK[0, :1], self.SL[0, :1], self.RP[0] = _pack(Kc[0, :1], Rk, ck), _pack(L[0, :1], Rl, cl), Rp
+        self.LK[0] = self.SK[0, 0][None]
+        self.LLn[0] = self.SL[0, 0][None]
 
-    # ---- level 0
-    Phi[0] = Phi0
-    L[0, 0] = S.Ldiag[0]
-    Kc[0, 0] = S.K_y0(Phi0, S.Ldiag[0])
-    Rk, Rl, Rp, ck, cl, Om[0] = rhs(0, Kc[0, :1], L[0, :1], Phi[0])
-    SK[0, :1], SL[0, :1], RP[0] = pack(Kc[0, :1], Rk, ck), pack(L[0, :1], Rl, cl), Rp
-    LK[0] = SK[0, 0][None]
-    LLn[0] = SL[0, 0][None]
+    def _head_L(self, G: _StepGeometry, RLh: np.ndarray, CLh: np.ndarray) -> np.ndarray:
+        """``L`` at the heads by the trapezoidal rule along the characteristics (one sweep)."""
+        m, m1, ng, thL = G.m, G.m1, G.ng, G.thL
+        SL = self.SL
+        Rs = np.where(G.fromdg_L, (1 - thL) * SL[m, m, ..., 1] + thL * RLh[m1], G.gL[..., 1])
+        Vs = np.where(G.fromdg_L, G.Ldg, G.gL[..., 0])
+        Rc = (1 - G.thcL) * self.LLn[m][:, None, :, :, 1] + G.thcL * RLh[ng:][:, None]
+        Rc = np.where(G.tauL < 1.0, Rc, RLh[None])
+        Lh = Vs + G.dsL * G.splitL(Rs, RLh, Rc)
+        for l in range(self.nl):
+            c0 = np.where(G.fromdg_L, (1 - thL) * SL[m, m, ..., 2 + l] + thL * CLh[l, m1], G.gL[..., 2 + l])
+            Lh = Lh + G.dsL * G.frL[l][0] * (c0 + G.frL[l][1] * (CLh[l] - c0))
+        Lh[m1] = self.S.Ldiag[m1]
+        return Lh
 
-    rK = lam[None, :] / lam[:, None]          # |dy/dx| along the characteristics of K_ij and L_ij
-    lower = np.tril(np.ones((3, 3), bool), -1)
-    jump_sub = np.zeros((3, 3))
-    for jp in jumps:
-        jump_sub[jp.i, jp.j] += jp.value
-    jslopes = np.array([jp.slope for jp in jumps])
-    Ia, Ja = np.arange(3)[None, :, None], np.arange(3)[None, None, :]
+    def _y0_datum(self, G: _StepGeometry, Ky0: np.ndarray) -> np.ndarray:
+        """``K`` on ``y = 0`` between the levels, at the starts of the characteristics that begin there.
 
-    for m in range(N):
-        m1 = m + 1
-        x0, x1 = m * h, m1 * h
-        ng = m1 + 1
-        # heads: the grid nodes of level m1, then the line nodes
-        kh = np.concatenate([np.arange(ng, dtype=float), slopes * m1])[:, None, None]
-        nH = kh.shape[0]
-        shp = (nH, 3, 3)
-        grid0 = np.zeros(shp, bool)
-        grid0[0] = True
-        diag = np.zeros(shp, bool)
-        diag[m1] = True
-        walls0 = slopes * m
-        # ---- K: characteristics dx : dy = lam_i : lam_j
-        tK = kh - rK
-        fromy0_K = (tK < -1e-12) & ~grid0                   # meets y = 0 inside the step (j > i)
-        fromlvl_K = ~fromy0_K & ~grid0 & ~(diag & lower)
-        dsK = np.where(fromy0_K, kh * h / lam[None, :], h / lam[:, None])
-        thK = np.where(fromy0_K, 1.0 - kh / rK, 0.0)        # (x* - x_m)/h of the start on y = 0
+        Cubic in x through levels m-2..m+1 (linear at the start); a linear one
+        would leave O(h^2) errors that vary from node to node.
+        """
+        m, thK, Kc = G.m, G.thK, self.Kc
+        if m >= 2:
+            nodes = (-2.0, -1.0, 0.0, 1.0)
+            vals = (Kc[m - 2, 0], Kc[m - 1, 0], Kc[m, 0], Ky0)
+            Vy0 = 0.0
+            for q, vq in enumerate(vals):
+                w = 1.0
+                for r_, nr in enumerate(nodes):
+                    if r_ != q:
+                        w = w * (thK - nr) / (nodes[q] - nr)
+                Vy0 = Vy0 + w * vq
+        else:
+            Vy0 = (1 - thK) * Kc[m, 0] + thK * Ky0
+        return Vy0
 
-        xsK = np.where(fromy0_K, x0 + thK * h, x0)
-        ysK = np.where(fromy0_K, 0.0, np.maximum(tK, 0.0) * h)
-        # ---- L: characteristics dx : dy = lam_i : -lam_j
-        tL = kh + rK
-        fromdg_L = (tL > m + 1e-12) & ~diag                 # meets the diagonal inside the step
-        sL = (x1 - kh * h) / S.lsum
-        dsL = np.where(fromdg_L, sL, h / lam[:, None])
-        xsL = np.where(fromdg_L, x1 - lam[:, None] * sL, x0)
-        ysL = np.where(fromdg_L, xsL, np.minimum(tL, m) * h)
-        thL = np.where(fromdg_L, (xsL - x0) / h, 0.0)
-        # one gather for the feet of K and L (18 entries)
-        segs0 = _segments(m, walls0)
-        g = _segment_gather(np.concatenate([SK[m, :m1].reshape(m1, 9, nq), SL[m, :m1].reshape(m1, 9, nq)], axis=1),
-                            np.concatenate([LK[m].reshape(nL, 9, nq), LLn[m].reshape(nL, 9, nq)], axis=1), segs0,
-                            np.concatenate([np.maximum(tK, 0.0).reshape(nH, 9),
-                                            np.minimum(tL, float(m)).reshape(nH, 9)], axis=1))
-        gK = g[:, :9].reshape(nH, 3, 3, nq)
-        gL = g[:, 9:].reshape(nH, 3, 3, nq)
-        Gd = model.Gzy(np.where(fromdg_L, xsL, x1))
-        Ldg = -Gd[np.arange(nH)[:, None, None], Ia, Ja, Ia, Ja] / S.lsum       # L(x*, x*) exactly
-        # Heaviside level sets phi = y - s x (jump lines) at starts and heads
-        yh = np.broadcast_to(kh * h, shp)
-        phiK0 = [ysK - sl * xsK for sl in jslopes]
-        phiH = [yh - sl * x1 for sl in jslopes]
-        phiL0 = [ysL - sl * xsL for sl in jslopes]
-        # crossings of the kink lines inside the step (only for starts on level m: a start on a
-        # boundary is next to the origin, where all lines meet)
-        tauK = _kink_crossings([ysK - sl * xsK for sl in slopes], [yh - sl * x1 for sl in slopes],
-                               ~fromy0_K & fromlvl_K)
-        tauL = _kink_crossings([ysL - sl * xsL for sl in slopes], [yh - sl * x1 for sl in slopes],
-                               ~fromdg_L & ~diag)
-        thcK = (xsK + tauK * (x1 - xsK) - x0) / h     # (x_c - x_m)/h at the crossings
-        thcL = (xsL + tauL * (x1 - xsL) - x0) / h
-        splitK, splitL = _SplitTrapezoid(tauK), _SplitTrapezoid(tauL)
-        frK = [_crossing_fraction(a, b) for a, b in zip(phiK0, phiH)]
-        frL = [_crossing_fraction(a, b) for a, b in zip(phiL0, phiH)]
-        walls1 = _WallValues(m1, slopes * m1)
-        # Gzz, Gzy at the line heads (for their forcing coefficients)
-        yl = slopes * x1
-        Gzz_l, Gzy_l = model.Gzz(yl), model.Gzy(yl)
+    def _head_K(self, G: _StepGeometry, Ph1: np.ndarray, Lh: np.ndarray,
+                RKh: np.ndarray, CKh: np.ndarray) -> np.ndarray:
+        """``Kc`` at the heads by the trapezoidal rule along the characteristics (one sweep)."""
+        m, m1, ng, thK = G.m, G.m1, G.ng, G.thK
+        S, SK = self.S, self.SK
+        Ky0 = S.K_y0(Ph1, Lh[0])
+        Rs = np.where(G.fromy0_K, (1 - thK) * SK[m, 0, ..., 1] + thK * RKh[0], G.gK[..., 1])
+        Vy0 = self._y0_datum(G, Ky0)
+        Vs = np.where(G.fromy0_K, Vy0, G.gK[..., 0])
+        Rc = (1 - G.thcK) * self.LK[m][:, None, :, :, 1] + G.thcK * RKh[ng:][:, None]
+        Rc = np.where(G.tauK < 1.0, Rc, RKh[None])
+        Kh = Vs + G.dsK * G.splitK(Rs, RKh, Rc)
+        for l in range(self.nl):
+            c0 = np.where(G.fromy0_K, (1 - thK) * SK[m, 0, ..., 2 + l] + thK * CKh[l, 0], G.gK[..., 2 + l])
+            Kh = Kh + G.dsK * G.frK[l][0] * (c0 + G.frK[l][1] * (CKh[l] - c0))
+        Kh[0] = Ky0
+        Kh[m1] = np.where(self.lower, S.Kdiag[m1] - self.jump_sub, Kh[m1])
+        return Kh
 
+    def step(self, m: int) -> None:
+        """Advance from level m to m+1: Heun predictor and ``n_corr`` corrections, then store."""
+        G = _StepGeometry(self, m)
+        m1, ng, h, S = G.m1, G.ng, self.S.h, self.S
+        SK, SL, LK, LLn, RP, Phi = self.SK, self.SL, self.LK, self.LLn, self.RP, self.Phi
         # initial guess of the head level: the level-m data
         guessK = np.concatenate([SK[m, :m1], SK[m, m:m1], LK[m]], axis=0)
         guessL = np.concatenate([SL[m, :m1], SL[m, m:m1], LLn[m]], axis=0)
         RKh, CKh = guessK[..., 1], np.moveaxis(guessK[..., 2:], -1, 0)
         RLh, CLh = guessL[..., 1], np.moveaxis(guessL[..., 2:], -1, 0)
         RPh = RP[m]
-        for it in range(n_corr + 1):
+        for _ in range(self.n_corr + 1):
             Ph1 = Phi[m] + 0.5 * h * S.Sinv @ (RP[m] + RPh)
-            # L
-            Rs = np.where(fromdg_L, (1 - thL) * SL[m, m, ..., 1] + thL * RLh[m1], gL[..., 1])
-            Vs = np.where(fromdg_L, Ldg, gL[..., 0])
-            Rc = (1 - thcL) * LLn[m][:, None, :, :, 1] + thcL * RLh[ng:][:, None]
-            Rc = np.where(tauL < 1.0, Rc, RLh[None])
-            Lh = Vs + dsL * splitL(Rs, RLh, Rc)
-            for l in range(nl):
-                c0 = np.where(fromdg_L, (1 - thL) * SL[m, m, ..., 2 + l] + thL * CLh[l, m1], gL[..., 2 + l])
-                Lh = Lh + dsL * frL[l][0] * (c0 + frL[l][1] * (CLh[l] - c0))
-            Lh[m1] = S.Ldiag[m1]
-            # K
-            Ky0 = S.K_y0(Ph1, Lh[0])
-            Rs = np.where(fromy0_K, (1 - thK) * SK[m, 0, ..., 1] + thK * RKh[0], gK[..., 1])
-            # the y = 0 datum between the levels: cubic in x through levels m-2..m+1 (linear at
-            # the start); a linear one would leave O(h^2) errors that vary from node to node
-            if m >= 2:
-                nodes = (-2.0, -1.0, 0.0, 1.0)
-                vals = (Kc[m - 2, 0], Kc[m - 1, 0], Kc[m, 0], Ky0)
-                Vy0 = 0.0
-                for q, vq in enumerate(vals):
-                    w = 1.0
-                    for r_, nr in enumerate(nodes):
-                        if r_ != q:
-                            w = w * (thK - nr) / (nodes[q] - nr)
-                    Vy0 = Vy0 + w * vq
-            else:
-                Vy0 = (1 - thK) * Kc[m, 0] + thK * Ky0
-            Vs = np.where(fromy0_K, Vy0, gK[..., 0])
-            Rc = (1 - thcK) * LK[m][:, None, :, :, 1] + thcK * RKh[ng:][:, None]
-            Rc = np.where(tauK < 1.0, Rc, RKh[None])
-            Kh = Vs + dsK * splitK(Rs, RKh, Rc)
-            for l in range(nl):
-                c0 = np.where(fromy0_K, (1 - thK) * SK[m, 0, ..., 2 + l] + thK * CKh[l, 0], gK[..., 2 + l])
-                Kh = Kh + dsK * frK[l][0] * (c0 + frK[l][1] * (CKh[l] - c0))
-            Kh[0] = Ky0
-            Kh[m1] = np.where(lower, S.Kdiag[m1] - jump_sub, Kh[m1])
+            Lh = self._head_L(G, RLh, CLh)
+            Kh = self._head_K(G, Ph1, Lh, RKh, CKh)
             # right-hand sides at the head level; on the lines from one side (they are continuous)
-            Rk, Rl, RPh, ck, cl, Om1 = rhs(m1, Kh[:ng], Lh[:ng], Ph1)
-            Rk_l, Rl_l = walls1(np.stack([Rk, Rl], axis=1)).transpose(1, 0, 2, 3)
-            ck_l, cl_l = forcing(Gzz_l, Gzy_l, Om1)
+            Rk, Rl, RPh, ck, cl, Om1 = self.rhs(m1, Kh[:ng], Lh[:ng], Ph1)
+            Rk_l, Rl_l = G.walls1(np.stack([Rk, Rl], axis=1)).transpose(1, 0, 2, 3)
+            ck_l, cl_l = self.forcing(G.Gzz_l, G.Gzy_l, Om1)
             RKh = np.concatenate([Rk, Rk_l], axis=0)
             RLh = np.concatenate([Rl, Rl_l], axis=0)
             CKh = np.concatenate([ck, ck_l], axis=1)
             CLh = np.concatenate([cl, cl_l], axis=1)
-        Kc[m1, :ng], L[m1, :ng], Phi[m1], Om[m1], RP[m1] = Kh[:ng], Lh[:ng], Ph1, Om1, RPh
-        SK[m1, :ng] = pack(Kh[:ng], RKh[:ng], CKh[:, :ng])
-        SL[m1, :ng] = pack(Lh[:ng], RLh[:ng], CLh[:, :ng])
-        LK[m1] = pack(Kh[ng:], RKh[ng:], CKh[:, ng:])
-        LLn[m1] = pack(Lh[ng:], RLh[ng:], CLh[:, ng:])
-    return Kc, L, Phi, Om
+        self.Kc[m1, :ng], self.L[m1, :ng], Phi[m1], self.Om[m1], RP[m1] = Kh[:ng], Lh[:ng], Ph1, Om1, RPh
+        SK[m1, :ng] = _pack(Kh[:ng], RKh[:ng], CKh[:, :ng])
+        SL[m1, :ng] = _pack(Lh[:ng], RLh[:ng], CLh[:, :ng])
+        LK[m1] = _pack(Kh[ng:], RKh[ng:], CKh[:, ng:])
+        LLn[m1] = _pack(Lh[ng:], RLh[ng:], CLh[:, ng:])
+
+
+def _march(S: _Setup, Phi0: np.ndarray, jumps: tuple[Jump, ...], n_corr: int = 2):
+    """March the kernel equations from the origin to ``x = 1``.
+
+    Parameters
+    ----------
+    S : _Setup
+    Phi0 : ndarray (3, 3)
+        ``Phi(0) = Sigma^-1 (-diag(delta) - A)``.
+    jumps : tuple of Jump
+        From :meth:`_Setup.jumps`.
+    n_corr : int
+        Corrector sweeps per step (2 gives second order).
+
+    Returns
+    -------
+    Kc, L : ndarray (N+1, N+1, 3, 3)
+        Continuous part of K, and L; NaN outside the triangle.
+    Phi, Omega : ndarray (N+1, 3, 3)
+    """
+    mr = _Marcher(S, Phi0, jumps, n_corr)
+    mr.start()
+    for m in range(S.N):
+        mr.step(m)
+    return mr.Kc, mr.L, mr.Phi, mr.Om
 
 
 def _full_K(S: _Setup, Kc: np.ndarray, jumps: tuple[Jump, ...]) -> np.ndarray:
+    """``K = Kc + sum_jumps J H(y - slope x)`` on the grid (a node on a line takes the value below)."""
     K = Kc.copy()
     X, Y = np.meshgrid(S.x, S.x, indexing="ij")
     for jp in jumps:
@@ -807,27 +940,21 @@ def _full_K(S: _Setup, Kc: np.ndarray, jumps: tuple[Jump, ...]) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- residuals
-def kernel_residuals(params: PlateParameters, n: int, design: StateFeedbackDesign, x: np.ndarray,
-                     Kc: np.ndarray, L: np.ndarray, Phi: np.ndarray, Omega: np.ndarray,
-                     jumps: tuple[Jump, ...], _debug: dict | None = None) -> KernelResiduals:
-    """Residuals of ``eq_kernel`` and of every boundary condition, from the solution only.
+def _volterra_terms(S: _Setup, KcZ: np.ndarray, Lz: np.ndarray, jumps: tuple[Jump, ...]):
+    """The Volterra terms of the three kernel equations at every node, from the solution.
 
-    Independent of the marching scheme: centred differences in x and y (and
-    for ``Phi``), trapezoidal sums for the Volterra terms with the Heaviside
-    parts integrated exactly, evaluated at interior nodes whose stencil keeps
-    two cells away from the three lines ``y = (lambda_j/lambda_i) x`` (jumps
-    and kinks). The jump sizes are measured at ``x = 1`` by quadratic
-    extrapolation from each side of the line.
+    Trapezoidal sums over the continuous parts (``KcZ``, ``Lz``: NaN replaced
+    by 0) plus the Heaviside parts integrated exactly (:meth:`_Setup.jump_integrals`).
+
+    Returns
+    -------
+    IK, IL : ndarray (N+1, N+1, 3, 3)
+        ``int_y^x K F14 + L F24 ds`` and ``int_y^x K F15 + L F25 ds``.
+    IP : ndarray (N+1, 3, 3)
+        ``int_0^x K F13 + L F23 dy``.
     """
-    model = RiemannModel(params, n)
-    N = x.size - 1
-    S = _Setup(model, N)
-    h, lam = S.h, S.lam
-    K = _full_K(S, Kc, jumps)
-    KcZ = np.nan_to_num(Kc)
-    Lz = np.nan_to_num(L)
+    N, h = S.N, S.h
     JK, JL, JP = S.jump_integrals(jumps)
-    # Volterra terms at every node (trapezoid on the continuous part)
     wt = np.tril(np.ones((N + 1, N + 1)))        # wt[a_s, k]: s >= k
     IK = np.zeros((N + 1, N + 1, 3, 3))
     IL = np.zeros_like(IK)
@@ -849,46 +976,58 @@ def kernel_residuals(params: PlateParameters, n: int, design: StateFeedbackDesig
     IK += JK
     IL += JL
     IP += JP
+    return IK, IL, IP
+
+
+def _pde_residuals(S: _Setup, Kn: np.ndarray, Lz: np.ndarray, Omega: np.ndarray, IK: np.ndarray,
+                   IL: np.ndarray, _debug: dict | None):
+    """Residuals of the K and L equations at interior nodes away from the jump and kink lines.
+
+    ``Kn``, ``Lz`` are the full kernels with NaN replaced by 0. The nodes keep
+    2.5 cells from the lines ``y = (lambda_j/lambda_i) x``, ``j < i``
+    (:func:`fmu_controller.kernel_common.interior_nodes_away`).
+    """
+    N, h, lam = S.N, S.h, S.lam
     ks = np.arange(N + 1)
-    Kn = np.nan_to_num(K)
     RK = Kn @ S.Gzz[None, ks] + Lz @ S.Gyz[None, ks] - np.einsum("mip,mkpj->mkij", Omega, Kn) - S.F14 + IK
     RL = Kn @ S.Gzy[None, ks] + Lz @ S.Gyy[None, ks] - np.einsum("mip,mkpj->mkij", Omega, Lz) - S.F15 + IL
-    # centred differences on interior nodes 1 <= k <= m-1, 1 <= m <= N-1
-    m_i, k_i = np.meshgrid(np.arange(1, N), np.arange(1, N), indexing="ij")
-    ok = k_i <= m_i - 1
-    m_i, k_i = m_i[ok], k_i[ok]
-    xm, yk = m_i * h, k_i * h
-    away = np.ones(m_i.shape, bool)
-    for i in range(3):
-        for j in range(i):
-            r = lam[j] / lam[i]
-            dist = np.abs(yk - r * xm) / math.hypot(1.0, r)
-            away &= dist > 2.5 * h
-    m_i, k_i = m_i[away], k_i[away]
+    m_i, k_i = interior_nodes_away(N, h, [lam[j] / lam[i] for i in range(3) for j in range(i)], anchor=0.0)
     lam_i = lam[:, None]
     lam_j = lam[None, :]
-    Kx = (Kn[m_i + 1, k_i] - Kn[m_i - 1, k_i]) / (2 * h)
-    Ky = (Kn[m_i, k_i + 1] - Kn[m_i, k_i - 1]) / (2 * h)
-    Lx = (Lz[m_i + 1, k_i] - Lz[m_i - 1, k_i]) / (2 * h)
-    Ly = (Lz[m_i, k_i + 1] - Lz[m_i, k_i - 1]) / (2 * h)
+    Kx, Ky = centred_differences(Kn, m_i, k_i, h)
+    Lx, Ly = centred_differences(Lz, m_i, k_i, h)
     resK = lam_i * Kx + Ky * lam_j - RK[m_i, k_i]
     resL = lam_i * Lx - Ly * lam_j - RL[m_i, k_i]
     if _debug is not None:
         _debug.update(m=m_i, k=k_i, resK=resK, resL=resL)
-    # Phi
-    RP = Phi @ model.A - S.F13 - Omega @ Phi + Lz[ks, 0] @ S.SigD + IP
-    dPhi = (Phi[2:] - Phi[:-2]) / (2 * h)
-    resP = lam_i * dPhi - RP[1:-1]
-    # boundary conditions
+    return resK, resL
+
+
+def _boundary_residuals(S: _Setup, design: StateFeedbackDesign, Kn: np.ndarray, Lz: np.ndarray,
+                        Phi: np.ndarray, Omega: np.ndarray) -> dict[str, np.ndarray]:
+    """Residuals of every boundary condition and of the definition of ``Omega`` (arrays).
+
+    Keys: ``bc_L_diagonal``, ``bc_K_diagonal`` (lower triangle and diagonal,
+    without the origin, which belongs to both data), ``bc_y0``, ``bc_Phi0``,
+    ``omega_definition``.
+    """
+    ks = np.arange(S.N + 1)
     Ld = Lz[ks, ks]
     Kd = Kn[ks, ks]
     bcL = S.Sig @ Ld + Ld @ S.Sig + S.Gzy
     bcKd = (S.Sig @ Kd - Kd @ S.Sig + S.Gzz - Omega)[1:]   # the origin belongs to both data
     bc0 = Kn[ks, 0] @ S.Sig - Lz[ks, 0] @ S.SigC - Phi @ S.Sig
-    E1 = S.Sig @ Phi[0] + model.A
+    E1 = S.Sig @ Phi[0] + S.model.A
     bcP0 = E1 + np.diag(design.delta)
-    om_def = Omega - _omega(S, Kd, S.Gzz)
-    # measured jumps at x = 1
+    om_def = Omega - target_coupling(S.ldif, Kd, S.Gzz, "upper")
+    lowr = np.tril(np.ones((3, 3), bool), -1)
+    return {"bc_L_diagonal": bcL, "bc_K_diagonal": bcKd[:, lowr | np.eye(3, dtype=bool)], "bc_y0": bc0,
+            "bc_Phi0": bcP0, "omega_definition": om_def}
+
+
+def _measured_jumps(Kn: np.ndarray, h: float, jumps: tuple[Jump, ...]) -> tuple[list[float], list[float]]:
+    """Jump sizes measured at ``x = 1`` by quadratic extrapolation from each side, and the predicted ones."""
+    N = Kn.shape[0] - 1
     meas, pred = [], []
     for jp in jumps:
         yline = jp.slope
@@ -903,15 +1042,43 @@ def kernel_residuals(params: PlateParameters, n: int, design: StateFeedbackDesig
         va = np.polyval(np.polyfit(np.array(above) * h, col[above], 2), yline)
         meas.append(float(va - vb))
         pred.append(jp.value)
-    mx = lambda a: float(np.max(np.abs(a))) if np.size(a) else 0.0  # noqa: E731
-    lowr = np.tril(np.ones((3, 3), bool), -1)
+    return meas, pred
+
+
+def kernel_residuals(params: PlateParameters, n: int, design: StateFeedbackDesign, x: np.ndarray,
+                     Kc: np.ndarray, L: np.ndarray, Phi: np.ndarray, Omega: np.ndarray,
+                     jumps: tuple[Jump, ...], _debug: dict | None = None) -> KernelResiduals:
+    """Residuals of ``eq_kernel`` and of every boundary condition, from the solution only.
+
+    Independent of the marching scheme: centred differences in x and y (and
+    for ``Phi``), trapezoidal sums for the Volterra terms with the Heaviside
+    parts integrated exactly, evaluated at interior nodes whose stencil keeps
+    two cells away from the three lines ``y = (lambda_j/lambda_i) x`` (jumps
+    and kinks). The jump sizes are measured at ``x = 1`` by quadratic
+    extrapolation from each side of the line. The equations are stated in the
+    module docstring and derived in ``docs/kernels.md``, section 1.
+    """
+    model = RiemannModel(params, n)
+    N = x.size - 1
+    S = _Setup(model, N)
+    h, lam = S.h, S.lam
+    K = _full_K(S, Kc, jumps)
+    Lz = np.nan_to_num(L)
+    IK, IL, IP = _volterra_terms(S, np.nan_to_num(Kc), Lz, jumps)
+    Kn = np.nan_to_num(K)
+    resK, resL = _pde_residuals(S, Kn, Lz, Omega, IK, IL, _debug)
+    # Phi
+    RP = Phi @ model.A - S.F13 - Omega @ Phi + Lz[np.arange(N + 1), 0] @ S.SigD + IP
+    dPhi = (Phi[2:] - Phi[:-2]) / (2 * h)
+    resP = lam[:, None] * dPhi - RP[1:-1]
+    bc = _boundary_residuals(S, design, Kn, Lz, Phi, Omega)
+    meas, pred = _measured_jumps(Kn, h, jumps)
     return KernelResiduals(
-        pde_K=mx(resK), pde_L=mx(resL), ode_Phi=mx(resP),
-        bc_L_diagonal=mx(bcL), bc_K_diagonal=mx(bcKd[:, lowr | np.eye(3, dtype=bool)]),
+        pde_K=max_abs(resK), pde_L=max_abs(resL), ode_Phi=max_abs(resP),
         pde_rms=float(np.sqrt(np.mean(np.concatenate([resK.ravel(), resL.ravel()]) ** 2))),
-        bc_y0=mx(bc0), bc_Phi0=mx(bcP0), omega_definition=mx(om_def),
+        **{k: max_abs(v) for k, v in bc.items()},
         jumps_measured=tuple(meas), jumps_predicted=tuple(pred),
-        scale=max(mx(np.nan_to_num(K)), mx(Lz), mx(Phi)),
+        scale=max(max_abs(np.nan_to_num(K)), max_abs(Lz), max_abs(Phi)),
     )
 
 
@@ -954,8 +1121,8 @@ def solve_kernels(params: PlateParameters, n: int, design: StateFeedbackDesign |
 
 # --------------------------------------------------------------------------- gain cache
 def _cache_key(params: PlateParameters, n: int, design: StateFeedbackDesign, N: int) -> str:
-    return cache_key({"params": params.as_dict(), "n": n, "delta": list(design.delta), "N": N,
-                      "solver": SOLVER_VERSION})
+    """Key of the gains file: plate parameters, mode, ``delta``, grid and :data:`SOLVER_VERSION`."""
+    return kernel_cache_key(params, n, SOLVER_VERSION, delta=list(design.delta), N=N)
 
 
 def feedback_gains(params: PlateParameters, n: int, design: StateFeedbackDesign | None = None,
@@ -974,12 +1141,11 @@ def feedback_gains(params: PlateParameters, n: int, design: StateFeedbackDesign 
         # the residual check costs as much as the solve and the controller does not use it:
         # verification evaluates it (solve_kernels(..., residuals=True), benchmarks/state_feedback.py)
         g = solve_kernels(params, n, design, 1.0 / N, residuals=False).gains()
-        jarr = np.array([[jp.i, jp.j, jp.slope, jp.value] for jp in g.jumps], dtype=float).reshape(-1, 4)
-        return {"y": g.y, "Kc": g.Kc, "L": g.L, "Phi": g.Phi, "jumps": jarr, "solve_s": np.array(g.solve_s),
-                "kernel_residual": np.array(g.kernel_residual)}
+        return {"y": g.y, "Kc": g.Kc, "L": g.L, "Phi": g.Phi, "jumps": jumps_to_array(g.jumps),
+                "solve_s": np.array(g.solve_s), "kernel_residual": np.array(g.kernel_residual)}
 
     z, hit = cached_arrays("gains", _cache_key(params, n, design, N), compute, cache_dir, use_cache)
-    jumps = tuple(Jump(int(a), int(b), float(s), float(v)) for a, b, s, v in z["jumps"])
+    jumps = jumps_from_array(z["jumps"])
     return FeedbackGains(params=params, n=n, design=design, y=z["y"], Kc=z["Kc"], L=z["L"], Phi=z["Phi"],
                          jumps=jumps, solve_s=float(z["solve_s"]), kernel_residual=float(z["kernel_residual"]),
                          from_cache=hit)

@@ -8,7 +8,8 @@ obeys::
     Y~(t,0) = 0,   Z~(t,1) = R1 Y~(t,1) + B alpha~(t,1),
     alpha~(t,1) = e2^T int_0^1 (Z~ + Y~) dx / 2,   B = (2 k1(1), 0, -2 n pi / L)
 
-(``Gzz = F11 + F12`` and so on, see :mod:`fmu_controller.riemann`). The Volterra
+(``Gzz = F11 + F12`` and so on, see :mod:`fmu_controller.riemann`; labels such
+as ``eq_tibacz`` are the paper's equation labels, ``docs/model.md``). The Volterra
 transformation (``eq_tibacz``, ``eq_tibacy``)::
 
     Z~ = sigma~ + int_0^x N(x,y) sigma~(y) dy,   Y~ = psi~ + int_0^x M(x,y) sigma~(y) dy
@@ -43,8 +44,8 @@ parts are integrated exactly wherever they enter (sources along
 characteristics, Volterra terms, the integral at x = 1), so the scheme is
 second order. The Volterra integrals use the trapezoidal rule on a rank-one
 factorisation of each entry of ``F14..F25``. The linear problem is solved by
-successive approximation (Appendix C/D), which converges like a Volterra
-series. Only ``M(., 0)`` and ``N(., 0)`` are needed at run time;
+successive approximation (``docs/observer.md``, section 4), which converges like a
+Volterra series. Only ``M(., 0)`` and ``N(., 0)`` are needed at run time;
 :func:`observer_kernels` caches them on disk.
 """
 from __future__ import annotations
@@ -52,7 +53,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -61,13 +62,17 @@ import scipy.sparse as sp
 
 from fmu_plate.parameters import ParameterError, PlateParameters, check_mode, check_positive
 
-from .cache import cache_key, cached_arrays, default_cache_dir
+from .cache import cached_arrays, default_cache_dir
+from .kernel_common import (Jump, KernelResidualsBase, KernelSolutionBase, centred_differences,
+                            interior_nodes_away, jumps_from_array, jumps_to_array, kernel_cache_key,
+                            max_abs, target_coupling)
 from .riemann import RiemannModel
 
 __all__ = [
     "ObserverDesign",
     "ObserverKernels",
     "KernelSolution",
+    "ObserverKernelResiduals",
     "X1_CONDITIONS",
     "x1_condition",
     "solve_observer_kernels",
@@ -75,6 +80,7 @@ __all__ = [
     "kernel_residuals",
     "jump_locations",
     "Jump",
+    "CornerJump",
     "default_cache_dir",
     "SOLVER_VERSION",
 ]
@@ -107,8 +113,8 @@ class ObserverDesign:
         and the estimate ``alpha_hat(1)`` in the observer but drops the
         ``alpha~(1)`` term from the kernels. ``"paper"`` is the paper's
         ``h1``, ``h2`` (``eq_hatbc``) with ``N(1,y) = R1 M(1,y)``
-        (Appendix D). The last two are kept to measure what the correction
-        buys; they do not give finite-time estimation.
+        (``docs/observer.md``, section 5). The last two are kept to measure
+        what the correction buys; they do not give finite-time estimation.
     include_F13_F23 : bool
         Include ``F13 X`` and ``F23 X`` (with the measured X) in the observer.
         The paper leaves them out (``eq_hat``); without them the error system
@@ -388,22 +394,20 @@ _GX, _GW = np.polynomial.legendre.leggauss(6)
 
 
 @dataclass(frozen=True)
-class Jump:
+class CornerJump(Jump):
     """A jump of ``N_ij`` (0-based ``i < j``) across ``y = 1 - slope (1 - x)``.
 
     ``value`` is ``N_ij`` on the x = 1 side (below the line) minus ``N_ij`` on
     the diagonal side, constant along the line because ``Gzz`` and ``Omega``
     have zero diagonals (the jump does not feed itself). ``x0 = 1 - 1/slope``
-    is where the line meets y = 0, i.e. where ``N_ij(x, 0)`` jumps.
+    is where the line meets y = 0, i.e. where ``N_ij(x, 0)`` jumps. The record
+    (``i, j, slope, value``) is :class:`fmu_controller.kernel_common.Jump`; this
+    class adds the geometry of lines through the corner (1, 1).
     """
-
-    i: int
-    j: int
-    slope: float
-    value: float
 
     @property
     def x0(self) -> float:
+        """Where the line meets ``y = 0``: ``1 - 1/slope``."""
         return 1.0 - 1.0 / self.slope
 
     def side(self, x, y) -> np.ndarray:
@@ -416,7 +420,7 @@ class Jump:
         return 1.0 - (1.0 - np.asarray(y, float)) / self.slope
 
 
-def _jumps(model: RiemannModel, R1: np.ndarray, E: np.ndarray) -> tuple[Jump, ...]:
+def _jumps(model: RiemannModel, R1: np.ndarray, E: np.ndarray) -> tuple[CornerJump, ...]:
     """Jumps from the two data of ``N_ij`` (``i < j``) at the corner (1, 1).
 
     x = 1 side: ``R1 M(1,1) + E``, with ``M(1,1) = Gyz(1)/(lambda_i + lambda_j)``;
@@ -431,11 +435,11 @@ def _jumps(model: RiemannModel, R1: np.ndarray, E: np.ndarray) -> tuple[Jump, ..
         for j in range(i + 1, 3):
             J = Nb11[i, j] + G1[i, j] / (lam[i] - lam[j])
             if abs(J) > 1e-14:
-                out.append(Jump(i, j, float(lam[j] / lam[i]), float(J)))
+                out.append(CornerJump(i, j, float(lam[j] / lam[i]), float(J)))
     return tuple(out)
 
 
-def _chi(g: "_Grid", jumps: tuple[Jump, ...]) -> np.ndarray:
+def _chi(g: "_Grid", jumps: tuple[CornerJump, ...]) -> np.ndarray:
     """Heaviside part ``sum_jumps value * side`` on the grid, shape (n+1, n+1, 3, 3)."""
     X, Y = np.meshgrid(g.x, g.x, indexing="ij")
     out = np.zeros((g.n + 1, g.n + 1, 3, 3))
@@ -445,7 +449,7 @@ def _chi(g: "_Grid", jumps: tuple[Jump, ...]) -> np.ndarray:
     return out
 
 
-def _chi_segments(g: "_Grid", a: float, b: float, kind: str, jp: Jump):
+def _chi_segments(g: "_Grid", a: float, b: float, kind: str, jp: CornerJump):
     """Gauss points on the part of each node's characteristic on the x = 1 side of ``jp``.
 
     Returns ``(node, xg, yg, wg)`` (``xg`` etc. of shape (nodes, 6)) for the
@@ -481,7 +485,7 @@ def _chi_segments(g: "_Grid", a: float, b: float, kind: str, jp: Jump):
     return g.flat(g.mv[sel], g.kv[sel]), xg, yg, wg
 
 
-def _volterra_chi(g: "_Grid", F: Callable, jumps: tuple[Jump, ...]) -> np.ndarray:
+def _volterra_chi(g: "_Grid", F: Callable, jumps: tuple[CornerJump, ...]) -> np.ndarray:
     """``int_y^x F(x,s) [Heaviside part of N](s,y) ds`` at the nodes (Gauss, exact to rounding)."""
     out = np.zeros((g.n + 1, g.n + 1, 3, 3))
     m, k = g.mv, g.kv
@@ -501,12 +505,14 @@ def _volterra_chi(g: "_Grid", F: Callable, jumps: tuple[Jump, ...]) -> np.ndarra
 # --------------------------------------------------------------------------------------------
 # solution containers
 # --------------------------------------------------------------------------------------------
-@dataclass
-class KernelSolution:
+@dataclass(frozen=True)
+class KernelSolution(KernelSolutionBase):
     """Kernels of one mode on the triangle grid (the solver's full output).
 
     Attributes
     ----------
+    params, n, x1_condition :
+        What the kernels were computed for.
     x : ndarray (n+1,)
         Grid ``x_m = m/n``; ``N[m, k]`` is ``N(x_m, x_k)`` for ``k <= m``.
     N, M : ndarray (n+1, n+1, 3, 3)
@@ -514,7 +520,7 @@ class KernelSolution:
         jump line takes the value on the diagonal side.
     Nc : ndarray (n+1, n+1, 3, 3)
         Continuous part of N: ``N = Nc + sum_jumps value * side``.
-    jumps : tuple of Jump
+    jumps : tuple of CornerJump
     Nb : ndarray (n+1, 3, 3)
         The x = 1 data ``N(1, y_k)`` (for ``i < j`` it differs from ``N[n, n]`` at the corner).
     Omega : ndarray (n+1, 3, 3)
@@ -524,36 +530,208 @@ class KernelSolution:
     iterations : int
     increment : float
         Last successive-approximation increment (max abs).
-    solve_time : float
-        Seconds for the solve.
+    solve_s : float
+        Wall time of the solve.
     """
 
-    params: PlateParameters
-    n: int
     x1_condition: str
-    x: np.ndarray
     N: np.ndarray
     M: np.ndarray
     Nc: np.ndarray
-    jumps: tuple
     Nb: np.ndarray
-    Omega: np.ndarray
     R1: np.ndarray
     B: np.ndarray
     E: np.ndarray
     iterations: int
     increment: float
-    solve_time: float
 
 
-def _omega(model: RiemannModel, lam: np.ndarray, x: np.ndarray, Ndiag: np.ndarray) -> np.ndarray:
-    G = model.Gzz(x)
-    Om = np.zeros_like(G)
-    for i in range(3):
-        Om[:, i, i] = G[:, i, i]
-        for j in range(i):
-            Om[:, i, j] = (lam[i] - lam[j]) * Ndiag[:, i, j] + G[:, i, j]
-    return Om
+def _check_nx(nx) -> int:
+    """The kernel grid ``nx`` as an int, or :class:`ParameterError` if it is not an integer >= 4."""
+    if isinstance(nx, bool) or not isinstance(nx, (int, np.integer)) or nx < 4:
+        raise ParameterError(f"kernel grid nx = {nx!r} must be an integer >= 4")
+    return int(nx)
+
+
+class _ObserverSolver:
+    """Successive approximation of the observer kernel equations of one mode (module docstring).
+
+    Set-up computes everything the iteration does not change: the
+    coefficients on the grid and the rank factors of ``F14..F25``
+    (:meth:`_coefficients`), the fixed Heaviside parts (:meth:`_heaviside`)
+    and, per entry, the characteristics with their foot data (:meth:`_transport`).
+    Each sweep (:meth:`solve`) updates ``M`` (:meth:`_sweep_M`), then the
+    x = 1 data (:meth:`_x1_data`), then ``N`` (:meth:`_sweep_N`).
+
+    Parameters
+    ----------
+    model : RiemannModel
+    nx : int
+        Grid cells.
+    condition : str
+        Condition at x = 1 (:func:`x1_condition`).
+    """
+
+    def __init__(self, model: RiemannModel, nx: int, condition: str) -> None:
+        self.model, self.nx = model, nx
+        self.lam = model.lam
+        self.R1, self.B, self.E = x1_condition(model, condition)
+        self.jumps = _jumps(model, self.R1, self.E)
+        self.g = _Grid(nx)
+        self.x = self.g.x
+        self.kk = np.arange(nx + 1)
+        self._coefficients()
+        self._heaviside()
+        self._transport()
+
+    def _coefficients(self) -> None:
+        """``Gzz..Gyy`` on the grid, ``F14``, ``F24`` on the triangle and the rank factors of ``F14..F25``."""
+        model, g, x = self.model, self.g, self.x
+        X, S = np.meshgrid(x, x, indexing="ij")
+        self.Gzz, self.Gzy, self.Gyz, self.Gyy = model.Gzz(x), model.Gzy(x), model.Gyz(x), model.Gyy(x)
+        F14, F24 = model.F14(X, S), model.F24(X, S)
+        self.fac14, self.fac15 = _rank_factors(F14), _rank_factors(model.F15(X, S))
+        self.fac24, self.fac25 = _rank_factors(F24), _rank_factors(model.F25(X, S))
+        F14[~g.valid] = 0.0
+        F24[~g.valid] = 0.0
+        self.F14, self.F24 = F14, F24
+
+    def _heaviside(self) -> None:
+        """Heaviside parts: their Volterra integrals and their share of ``int_y^1 N dx`` are fixed."""
+        model, g, x = self.model, self.g, self.x
+        self.chi = _chi(g, self.jumps)
+        self.V14chi = _volterra_chi(g, model.F14, self.jumps)
+        self.V24chi = _volterra_chi(g, model.F24, self.jumps)
+        self.Echi = np.zeros((self.nx + 1, 3, 3))
+        for jp in self.jumps:
+            self.Echi[:, jp.i, jp.j] = jp.value * (1.0 - np.maximum(x, jp.s_star(x)))
+
+    def _transport(self) -> None:
+        """Characteristics of every entry, the data at their feet and the fixed Heaviside sources.
+
+        ``footM``, ``footN_diag``: diagonal data at the feet; ``footN_x1[i, j]``:
+        the nodes whose foot is on x = 1, the interpolation of the x = 1 data
+        there and the jump to subtract (the continuous part's datum is
+        ``Nb - J``); ``XiN``, ``XiM``: the fixed parts of the Heaviside source
+        integrals; ``XiN_om``: the ``Omega(y)`` part, evaluated per sweep.
+        """
+        model, g, lam, x, jumps = self.model, self.g, self.lam, self.x, self.jumps
+        Gzz, Gyz = self.Gzz, self.Gyz
+        self.node = node = g.flat(g.mv, g.kv)
+        self.chN, self.chM = chN, chM = {}, {}
+        self.footM = footM = np.zeros((g.size, 3, 3))
+        self.footN_diag = footN_diag = np.zeros((g.size, 3, 3))
+        self.footN_x1 = footN_x1 = {}
+        self.XiN = XiN = np.zeros((g.size, 3, 3))       # fixed parts of the Heaviside source integrals
+        self.XiM = XiM = np.zeros((g.size, 3, 3))
+        self.XiN_om = XiN_om = []                       # (i, j, jump, node, yg, wg): the Omega(y) part
+        for i in range(3):
+            for j in range(3):
+                cN = chN[i, j] = _characteristics(g, lam[i], lam[j], "N")
+                cM = chM[i, j] = _characteristics(g, lam[i], lam[j], "M")
+                footM[node, i, j] = model.Gyz(cM.foot_s)[:, i, j] / (lam[i] + lam[j])
+                sel = cN.foot_diag
+                if i < j:
+                    footN_diag[node[sel], i, j] = -model.Gzz(cN.foot_s[sel])[:, i, j] / (lam[i] - lam[j])
+                # x = 1 data of the continuous part: Nb - J (cubic interpolation in y)
+                shift = sum(jp.value for jp in jumps if (jp.i, jp.j) == (i, j))
+                footN_x1[i, j] = (node[~sel], _lagrange_rows(x, cN.foot_s[~sel], 4), shift)
+                for jp in jumps:
+                    if j == jp.j and np.any(Gzz[:, i, jp.i] != 0.0):     # -Gzz(x) N
+                        nd, xg, yg, wg = _chi_segments(g, lam[i], lam[j], "N", jp)
+                        np.add.at(XiN[:, i, j], nd, jp.value * np.sum(wg * model.Gzz(xg)[..., i, jp.i], axis=1))
+                    if i == jp.i and jp.j > j:                            # + N Omega(y)
+                        nd, xg, yg, wg = _chi_segments(g, lam[i], lam[j], "N", jp)
+                        XiN_om.append((i, j, jp, nd, yg, wg))
+                    if j == jp.j and np.any(Gyz[:, i, jp.i] != 0.0):     # + Gyz(x) N in the M equation
+                        nd, xg, yg, wg = _chi_segments(g, lam[i], lam[j], "M", jp)
+                        np.add.at(XiM[:, i, j], nd, jp.value * np.sum(wg * model.Gyz(xg)[..., i, jp.i], axis=1))
+
+    def omega(self, Nc: np.ndarray) -> np.ndarray:
+        """``Omega(y_k)`` from the diagonal of ``Nc`` (the entries below the diagonal do not jump)."""
+        kk = self.kk
+        return target_coupling(self.lam[:, None] - self.lam[None, :], Nc[kk, kk], self.Gzz, "lower")
+
+    def _sweep_M(self, Nc: np.ndarray, M: np.ndarray, Om: np.ndarray) -> np.ndarray:
+        """New ``M``: foot values plus the source integrated along the characteristics."""
+        g = self.g
+        SM = (np.einsum("mia,mkaj->mkij", self.Gyy, M) + np.einsum("mia,mkaj->mkij", self.Gyz, Nc)
+              - np.einsum("mkia,kaj->mkij", M, Om) + self.F24
+              + _volterra(g, self.fac24, Nc) + self.V24chi + _volterra(g, self.fac25, M))
+        SM[~g.valid] = 0.0
+        Mn = self.footM + self.XiM
+        for i in range(3):
+            for j in range(3):
+                Mn[:, i, j] += self.chM[i, j].W @ SM[:, :, i, j].ravel()
+        Mn = Mn.reshape(Nc.shape)
+        Mn[~g.valid] = 0.0
+        return Mn
+
+    def _x1_data(self, Nc: np.ndarray, Mn: np.ndarray) -> np.ndarray:
+        """New x = 1 data ``N(1,y) = R1 M(1,y) + E [I + int_y^1 (N + M) dx]``."""
+        nx, kk = self.nx, self.kk
+        f = Nc + Mn
+        Cm = np.cumsum(f[::-1], axis=0)[::-1]
+        integ = self.g.h * (Cm[kk, kk] - 0.5 * f[kk, kk] - 0.5 * f[nx, kk]) + self.Echi
+        return (np.einsum("ia,kaj->kij", self.R1, Mn[nx])
+                + np.einsum("ia,kaj->kij", self.E, np.eye(3)[None] + integ))
+
+    def _sweep_N(self, Nc: np.ndarray, Mn: np.ndarray, Nbn: np.ndarray, Om: np.ndarray) -> np.ndarray:
+        """New continuous part ``Nc``: foot values plus the source integrated along the characteristics."""
+        g, x = self.g, self.x
+        SN = (-np.einsum("mia,mkaj->mkij", self.Gzz, Nc) - np.einsum("mia,mkaj->mkij", self.Gzy, Mn)
+              + np.einsum("mkia,kaj->mkij", Nc, Om) - self.F14
+              - _volterra(g, self.fac14, Nc) - self.V14chi - _volterra(g, self.fac15, Mn))
+        SN[~g.valid] = 0.0
+        Nn = self.footN_diag + self.XiN
+        for (i, j, jp, nd, yg, wg) in self.XiN_om:
+            om = np.interp(yg, x, Om[:, jp.j, j])
+            np.add.at(Nn[:, i, j], nd, -jp.value * np.sum(wg * om, axis=1))
+        for i in range(3):
+            for j in range(3):
+                rows, Bm, shift = self.footN_x1[i, j]
+                Nn[rows, i, j] += Bm @ Nbn[:, i, j] - shift
+                Nn[:, i, j] += self.chN[i, j].W @ SN[:, :, i, j].ravel()
+        Nn = Nn.reshape(Nc.shape)
+        Nn[~g.valid] = 0.0
+        return Nn
+
+    def solve(self, tol: float, max_iter: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, float]:
+        """Sweep (Gauss-Seidel: M, then the x = 1 data, then N) until the increment is below tolerance.
+
+        Returns
+        -------
+        Nc, M, Nb, iterations, increment
+
+        Raises
+        ------
+        RuntimeError
+            If the iteration diverges or does not converge in ``max_iter`` sweeps.
+        """
+        nx, n = self.nx, self.model.n
+        Nc = np.zeros((nx + 1, nx + 1, 3, 3))
+        M = np.zeros_like(Nc)
+        Nb = np.zeros((nx + 1, 3, 3))
+        inc = np.inf
+        it = 0
+        for it in range(1, max_iter + 1):
+            Om = self.omega(Nc)
+            Mn = self._sweep_M(Nc, M, Om)
+            Nbn = self._x1_data(Nc, Mn)
+            Nn = self._sweep_N(Nc, Mn, Nbn, Om)
+            inc = max(np.abs(Nn - Nc).max(), np.abs(Mn - M).max(), np.abs(Nbn - Nb).max())
+            Nc, M, Nb = Nn, Mn, Nbn
+            scale = 1.0 + max(np.abs(Nc).max(), np.abs(M).max())
+            if not np.isfinite(inc):
+                raise RuntimeError(f"observer kernel iteration diverged (mode {n}, nx={nx})")
+            if inc <= tol * scale:
+                break
+        else:
+            raise RuntimeError(
+                f"observer kernel iteration did not converge in {max_iter} steps (mode {n}, nx={nx}, "
+                f"last increment {inc:.3g})"
+            )
+        return Nc, M, Nb, it, float(inc)
 
 
 def solve_observer_kernels(
@@ -596,160 +774,76 @@ def solve_observer_kernels(
     exactly (Gauss) over the part of each characteristic that lies on the
     x = 1 side of the jump line, and exactly in the Volterra terms and in the
     integral of the condition at x = 1. What remains non-smooth is kinks, so
-    the scheme is second order (``tests/test_observer_kernels.py``).
+    the scheme is second order (``tests/test_observer_kernels.py``,
+    ``docs/observer.md``, section 4).
     """
     n = check_mode(n)
     if not isinstance(params, PlateParameters):
         raise ParameterError(f"params = {params!r} must be a PlateParameters instance")
-    if isinstance(nx, bool) or not isinstance(nx, (int, np.integer)) or nx < 4:
-        raise ParameterError(f"kernel grid nx = {nx!r} must be an integer >= 4")
-    nx = int(nx)
+    nx = _check_nx(nx)
     t0 = time.perf_counter()
-    model = RiemannModel(params, n)
-    lam = model.lam
-    R1, B, E = x1_condition(model, condition)
-    jumps = _jumps(model, R1, E)
-    g = _Grid(nx)
-    x = g.x
-    X, S = np.meshgrid(x, x, indexing="ij")
-    Gzz, Gzy, Gyz, Gyy = model.Gzz(x), model.Gzy(x), model.Gyz(x), model.Gyy(x)
-    F14, F24 = model.F14(X, S), model.F24(X, S)
-    fac14, fac15 = _rank_factors(F14), _rank_factors(model.F15(X, S))
-    fac24, fac25 = _rank_factors(F24), _rank_factors(model.F25(X, S))
-    F14[~g.valid] = 0.0
-    F24[~g.valid] = 0.0
-    # Heaviside parts: their Volterra integrals and their share of int_y^1 N dx are fixed
-    chi = _chi(g, jumps)
-    V14chi = _volterra_chi(g, model.F14, jumps)
-    V24chi = _volterra_chi(g, model.F24, jumps)
-    Echi = np.zeros((nx + 1, 3, 3))
-    for jp in jumps:
-        Echi[:, jp.i, jp.j] = jp.value * (1.0 - np.maximum(x, jp.s_star(x)))
-
-    node = g.flat(g.mv, g.kv)
-    chN, chM = {}, {}
-    footM = np.zeros((g.size, 3, 3))
-    footN_diag = np.zeros((g.size, 3, 3))
-    footN_x1 = {}
-    XiN = np.zeros((g.size, 3, 3))       # fixed parts of the Heaviside source integrals
-    XiM = np.zeros((g.size, 3, 3))
-    XiN_om = []                          # (i, j, jump, node, yg, wg): the Omega(y) part, per iteration
-    for i in range(3):
-        for j in range(3):
-            cN = chN[i, j] = _characteristics(g, lam[i], lam[j], "N")
-            cM = chM[i, j] = _characteristics(g, lam[i], lam[j], "M")
-            footM[node, i, j] = model.Gyz(cM.foot_s)[:, i, j] / (lam[i] + lam[j])
-            sel = cN.foot_diag
-            if i < j:
-                footN_diag[node[sel], i, j] = -model.Gzz(cN.foot_s[sel])[:, i, j] / (lam[i] - lam[j])
-            # x = 1 data of the continuous part: Nb - J (cubic interpolation in y)
-            shift = sum(jp.value for jp in jumps if (jp.i, jp.j) == (i, j))
-            footN_x1[i, j] = (node[~sel], _lagrange_rows(x, cN.foot_s[~sel], 4), shift)
-            for jp in jumps:
-                if j == jp.j and np.any(Gzz[:, i, jp.i] != 0.0):     # -Gzz(x) N
-                    nd, xg, yg, wg = _chi_segments(g, lam[i], lam[j], "N", jp)
-                    np.add.at(XiN[:, i, j], nd, jp.value * np.sum(wg * model.Gzz(xg)[..., i, jp.i], axis=1))
-                if i == jp.i and jp.j > j:                            # + N Omega(y)
-                    nd, xg, yg, wg = _chi_segments(g, lam[i], lam[j], "N", jp)
-                    XiN_om.append((i, j, jp, nd, yg, wg))
-                if j == jp.j and np.any(Gyz[:, i, jp.i] != 0.0):     # + Gyz(x) N in the M equation
-                    nd, xg, yg, wg = _chi_segments(g, lam[i], lam[j], "M", jp)
-                    np.add.at(XiM[:, i, j], nd, jp.value * np.sum(wg * model.Gyz(xg)[..., i, jp.i], axis=1))
-
-    Nc = np.zeros((nx + 1, nx + 1, 3, 3))
-    M = np.zeros_like(Nc)
-    Nb = np.zeros((nx + 1, 3, 3))
-    inc = np.inf
-    it = 0
-    kk = np.arange(nx + 1)
-    for it in range(1, max_iter + 1):
-        Om = _omega(model, lam, x, Nc[kk, kk])      # the entries below the diagonal do not jump
-        # --- M (Gauss-Seidel: M first, then the x = 1 data, then N)
-        SM = (np.einsum("mia,mkaj->mkij", Gyy, M) + np.einsum("mia,mkaj->mkij", Gyz, Nc)
-              - np.einsum("mkia,kaj->mkij", M, Om) + F24
-              + _volterra(g, fac24, Nc) + V24chi + _volterra(g, fac25, M))
-        SM[~g.valid] = 0.0
-        Mn = footM + XiM
-        for i in range(3):
-            for j in range(3):
-                Mn[:, i, j] += chM[i, j].W @ SM[:, :, i, j].ravel()
-        Mn = Mn.reshape(Nc.shape)
-        Mn[~g.valid] = 0.0
-        # --- x = 1 data: N(1,y) = R1 M(1,y) + E [I + int_y^1 (N + M) dx]
-        f = Nc + Mn
-        Cm = np.cumsum(f[::-1], axis=0)[::-1]
-        integ = g.h * (Cm[kk, kk] - 0.5 * f[kk, kk] - 0.5 * f[nx, kk]) + Echi
-        Nbn = np.einsum("ia,kaj->kij", R1, Mn[nx]) + np.einsum("ia,kaj->kij", E, np.eye(3)[None] + integ)
-        # --- N
-        SN = (-np.einsum("mia,mkaj->mkij", Gzz, Nc) - np.einsum("mia,mkaj->mkij", Gzy, Mn)
-              + np.einsum("mkia,kaj->mkij", Nc, Om) - F14
-              - _volterra(g, fac14, Nc) - V14chi - _volterra(g, fac15, Mn))
-        SN[~g.valid] = 0.0
-        Nn = footN_diag + XiN
-        for (i, j, jp, nd, yg, wg) in XiN_om:
-            om = np.interp(yg, x, Om[:, jp.j, j])
-            np.add.at(Nn[:, i, j], nd, -jp.value * np.sum(wg * om, axis=1))
-        for i in range(3):
-            for j in range(3):
-                rows, Bm, shift = footN_x1[i, j]
-                Nn[rows, i, j] += Bm @ Nbn[:, i, j] - shift
-                Nn[:, i, j] += chN[i, j].W @ SN[:, :, i, j].ravel()
-        Nn = Nn.reshape(Nc.shape)
-        Nn[~g.valid] = 0.0
-        inc = max(np.abs(Nn - Nc).max(), np.abs(Mn - M).max(), np.abs(Nbn - Nb).max())
-        Nc, M, Nb = Nn, Mn, Nbn
-        scale = 1.0 + max(np.abs(Nc).max(), np.abs(M).max())
-        if not np.isfinite(inc):
-            raise RuntimeError(f"observer kernel iteration diverged (mode {n}, nx={nx})")
-        if inc <= tol * scale:
-            break
-    else:
-        raise RuntimeError(
-            f"observer kernel iteration did not converge in {max_iter} steps (mode {n}, nx={nx}, "
-            f"last increment {inc:.3g})"
-        )
-    Om = _omega(model, lam, x, Nc[kk, kk])
+    solver = _ObserverSolver(RiemannModel(params, n), nx, condition)
+    Nc, M, Nb, it, inc = solver.solve(tol, max_iter)
+    Om = solver.omega(Nc)
     return KernelSolution(
-        params=params, n=n, x1_condition=condition, x=x, N=Nc + chi, M=M, Nc=Nc, jumps=jumps, Nb=Nb,
-        Omega=Om, R1=R1, B=B, E=E, iterations=it, increment=float(inc), solve_time=time.perf_counter() - t0,
+        params=params, n=n, x1_condition=condition, x=solver.x, N=Nc + solver.chi, M=M, Nc=Nc,
+        jumps=solver.jumps, Nb=Nb, Omega=Om, R1=solver.R1, B=solver.B, E=solver.E, iterations=it,
+        increment=inc, solve_s=time.perf_counter() - t0,
     )
 
 
 # --------------------------------------------------------------------------------------------
 # residuals, independent of the solver
 # --------------------------------------------------------------------------------------------
-def kernel_residuals(sol: KernelSolution) -> dict[str, float]:
-    """Residuals of the observer kernel equations and of every boundary condition.
+@dataclass(frozen=True)
+class ObserverKernelResiduals(KernelResidualsBase):
+    """Residuals of the observer kernel equations, computed from the solution alone.
 
-    Computed from the solution alone, not from the solver's operators:
-    centred differences for the derivatives, the Volterra terms as plain
-    trapezoidal sums with ``F14..F25`` evaluated directly, and Simpson's
-    rule for the integral in the condition at x = 1. PDE residuals are taken
-    at interior nodes whose stencil stays 2.5 cells away from the lines
-    through the corner (1, 1) where ``N_ij`` (``i < j``) jumps. Every value is
-    a maximum of absolute values; ``scale`` is the largest kernel entry.
+    Every value is a maximum of absolute values; ``scale`` is the largest
+    kernel entry, for relative statements. ``pde_max`` is the larger of
+    ``pde_N``, ``pde_M``; ``bc_max`` the largest of the other residuals.
 
-    Keys: ``pde_N``, ``pde_M``, ``bc_M_diagonal`` (``Sigma M + M Sigma = Gyz``),
-    ``bc_N_diagonal`` (``N_ij(x,x)`` for ``i < j``), ``omega_definition``,
-    ``bc_x1`` (``N(1,y) = R1 M(1,y) + E[...]``), ``pde_max``, ``bc_max``, ``scale``.
+    Attributes
+    ----------
+    pde_N, pde_M : float
+        The N and M equations at interior nodes away from the jump lines.
+    bc_M_diagonal : float
+        ``Sigma M(x,x) + M(x,x) Sigma = Gyz(x)``.
+    bc_N_diagonal : float
+        ``N_ij(x,x)`` for ``i < j``.
+    omega_definition : float
+        ``Omega`` against its definition (lower triangular).
+    bc_x1 : float
+        ``N(1,y) = R1 M(1,y) + E[...]`` (Simpson's rule for the integral).
+    scale : float
     """
-    from scipy.integrate import simpson
 
+    _PDE_FIELDS = ("pde_N", "pde_M")
+    _BC_FIELDS = ("bc_M_diagonal", "bc_N_diagonal", "omega_definition", "bc_x1")
+
+    pde_N: float
+    pde_M: float
+    bc_M_diagonal: float
+    bc_N_diagonal: float
+    omega_definition: float
+    bc_x1: float
+    scale: float
+
+
+def _volterra_sums(model: RiemannModel, sol: KernelSolution, F: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``V[name](m, k) = int_{y_k}^{x_m} F(x_m, s) K(s, y_k) ds`` for ``F14, F15`` (K = N, M) and ``F24, F25``.
+
+    Trapezoidal sums on the continuous part, the Heaviside parts by scipy's
+    ``fixed_quad``; independent of the solver's rank factorisation.
+    """
     from scipy.integrate import fixed_quad
 
-    model = RiemannModel(sol.params, sol.n)
-    lam = model.lam
-    x = sol.x
+    x, M, Nc = sol.x, sol.M, sol.Nc
     n = x.size - 1
     h = 1.0 / n
-    N, M, Nc = sol.N, sol.M, sol.Nc
-    Xg, Sg = np.meshgrid(x, x, indexing="ij")
-    F = {name: getattr(model, name)(Xg, Sg) for name in ("F14", "F15", "F24", "F25")}
-    # V[name](m, k) = int_{y_k}^{x_m} F(x_m, s) K(s, y_k) ds: trapezoidal sums on the continuous
-    # part, the Heaviside parts by scipy's fixed_quad
     V = {}
     for name, K in (("F14", Nc), ("F15", M), ("F24", Nc), ("F25", M)):
-        out = np.zeros_like(N)
+        out = np.zeros_like(sol.N)
         for m in range(1, n + 1):
             w = np.full(m + 1, h)
             for k in range(m):
@@ -764,7 +858,22 @@ def kernel_residuals(sol: KernelSolution) -> dict[str, float]:
                             val = fixed_quad(lambda s_: fn(x[m], s_)[..., :, jp.i].T, lo, x[m], n=10)[0]
                             out[m, k, :, jp.j] += jp.value * val
         V[name] = out
-    N = Nc   # derivatives and the local terms: continuous part (its jumps are excluded below)
+    return V
+
+
+def _observer_pde_residuals(model: RiemannModel, sol: KernelSolution) -> tuple[np.ndarray, np.ndarray]:
+    """Residuals of the N and M equations at interior nodes 2.5 cells away from the jump lines.
+
+    Derivatives of the continuous part ``Nc`` (its jumps are excluded by the
+    choice of nodes); the local terms with the Heaviside parts, which are
+    constant across each jump line.
+    """
+    lam, x, M = model.lam, sol.x, sol.M
+    n = x.size - 1
+    h = 1.0 / n
+    Xg, Sg = np.meshgrid(x, x, indexing="ij")
+    F = {name: getattr(model, name)(Xg, Sg) for name in ("F14", "F15", "F24", "F25")}
+    V = _volterra_sums(model, sol, F)
     Gzz, Gzy, Gyz, Gyy = model.Gzz(x), model.Gzy(x), model.Gyz(x), model.Gyy(x)
     Om = sol.Omega
     Nf = sol.N    # local terms with the Heaviside parts (constant across each jump line)
@@ -772,33 +881,42 @@ def kernel_residuals(sol: KernelSolution) -> dict[str, float]:
           + np.einsum("mkia,kaj->mkij", Nf, Om) - F["F14"] - V["F14"] - V["F15"])
     SM = (np.einsum("mia,mkaj->mkij", Gyy, M) + np.einsum("mia,mkaj->mkij", Gyz, Nf)
           - np.einsum("mkia,kaj->mkij", M, Om) + F["F24"] + V["F24"] + V["F25"])
-    mi, ki = np.meshgrid(np.arange(1, n), np.arange(1, n), indexing="ij")
-    ok = ki <= mi - 1
-    mi, ki = mi[ok], ki[ok]
-    away = np.ones(mi.shape, bool)
-    for (i, j) in [(i, j) for i in range(3) for j in range(3) if i < j]:
-        s = lam[j] / lam[i]
-        dist = np.abs((ki * h - 1.0) - s * (mi * h - 1.0)) / math.hypot(1.0, s)
-        away &= dist > 2.5 * h
-    mi, ki = mi[away], ki[away]
+    mi, ki = interior_nodes_away(n, h, [lam[j] / lam[i] for i in range(3) for j in range(3) if i < j], anchor=1.0)
     li, lj = lam[:, None], lam[None, :]
-    Nx = (N[mi + 1, ki] - N[mi - 1, ki]) / (2 * h)
-    Ny = (N[mi, ki + 1] - N[mi, ki - 1]) / (2 * h)
-    Mx = (M[mi + 1, ki] - M[mi - 1, ki]) / (2 * h)
-    My = (M[mi, ki + 1] - M[mi, ki - 1]) / (2 * h)
+    Nx, Ny = centred_differences(sol.Nc, mi, ki, h)
+    Mx, My = centred_differences(M, mi, ki, h)
     resN = li * Nx + lj * Ny - SN[mi, ki]
     resM = li * Mx - lj * My - SM[mi, ki]
-    kk = np.arange(n + 1)
+    return resN, resM
+
+
+def _observer_diagonal_residuals(model: RiemannModel, sol: KernelSolution) -> dict[str, np.ndarray]:
+    """Residuals of the diagonal conditions and of the definition of ``Omega`` (arrays).
+
+    Keys ``bc_M_diagonal``, ``bc_N_diagonal``, ``omega_definition``; the
+    diagonal values are those of the continuous part (no jump line ends on
+    the diagonal except at the corner).
+    """
+    lam, x, M, Om = model.lam, sol.x, sol.M, sol.Omega
+    Gzz, Gyz = model.Gzz(x), model.Gyz(x)
+    kk = np.arange(x.size)
     Sig = np.diag(lam)
-    Md, Nd = M[kk, kk], N[kk, kk]
+    Md, Nd = M[kk, kk], sol.Nc[kk, kk]
     bcM = Sig @ Md + Md @ Sig - Gyz
     upper = np.triu(np.ones((3, 3), bool), 1)
     bcN = (Sig @ Nd - Nd @ Sig + Gzz - Om)[:, upper]
     om_low = np.tril(np.ones((3, 3), bool), -1)
     om_def = np.concatenate([(Om - (Sig @ Nd - Nd @ Sig + Gzz))[:, om_low | np.eye(3, dtype=bool)].ravel(),
                              Om[:, upper].ravel()])
-    # condition at x = 1 with Simpson's rule over x in [y_k, 1]
-    N = sol.N
+    return {"bc_M_diagonal": bcM, "bc_N_diagonal": bcN, "omega_definition": om_def}
+
+
+def _observer_x1_residual(sol: KernelSolution) -> float:
+    """The condition at x = 1 with Simpson's rule over x in ``[y_k, 1]``, and the stored x = 1 values."""
+    from scipy.integrate import simpson
+
+    x, N, M, Nc = sol.x, sol.N, sol.M, sol.Nc
+    n = x.size - 1
     bc1 = []
     for k in range(n - 1):
         f = Nc[k:, k] + M[k:, k]
@@ -809,16 +927,27 @@ def kernel_residuals(sol: KernelSolution) -> dict[str, float]:
         bc1.append(np.abs(sol.Nb[k] - rhs).max())
         # the stored node values on x = 1 must be the x = 1 data
         bc1.append(np.abs(N[n, k] - sol.Nb[k]).max())
-    mx = lambda a: float(np.max(np.abs(a))) if np.size(a) else 0.0  # noqa: E731
-    res = {
-        "pde_N": mx(resN), "pde_M": mx(resM),
-        "bc_M_diagonal": mx(bcM), "bc_N_diagonal": mx(bcN), "omega_definition": mx(om_def),
-        "bc_x1": max(bc1) if bc1 else 0.0,
-    }
-    res["pde_max"] = max(res["pde_N"], res["pde_M"])
-    res["bc_max"] = max(res["bc_M_diagonal"], res["bc_N_diagonal"], res["omega_definition"], res["bc_x1"])
-    res["scale"] = max(mx(N), mx(M))
-    return res
+    return max(bc1) if bc1 else 0.0
+
+
+def kernel_residuals(sol: KernelSolution) -> ObserverKernelResiduals:
+    """Residuals of the observer kernel equations and of every boundary condition.
+
+    Computed from the solution alone, not from the solver's operators:
+    centred differences for the derivatives, the Volterra terms as plain
+    trapezoidal sums with ``F14..F25`` evaluated directly, and Simpson's
+    rule for the integral in the condition at x = 1. PDE residuals are taken
+    at interior nodes whose stencil stays 2.5 cells away from the lines
+    through the corner (1, 1) where ``N_ij`` (``i < j``) jumps. The equations
+    are the module docstring's (``docs/observer.md``, section 3).
+    """
+    model = RiemannModel(sol.params, sol.n)
+    resN, resM = _observer_pde_residuals(model, sol)
+    diag = _observer_diagonal_residuals(model, sol)
+    return ObserverKernelResiduals(
+        pde_N=max_abs(resN), pde_M=max_abs(resM), **{k: max_abs(v) for k, v in diag.items()},
+        bc_x1=_observer_x1_residual(sol), scale=max(max_abs(sol.N), max_abs(sol.M)),
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -838,11 +967,13 @@ class ObserverKernels:
         ``M(x, 0)`` (continuous).
     Nc0 : ndarray (nx+1, 3, 3)
         Continuous part of ``N(x, 0)``; ``N(x, 0) = Nc0(x) + sum_jumps value H(x - x0)``.
-    jumps : tuple of Jump
-    residuals : dict
-        :func:`kernel_residuals` of the solve (empty if not evaluated).
-    solve_time : float
-        Seconds the solve took (when it was computed).
+    jumps : tuple of CornerJump
+    residuals : ObserverKernelResiduals or None
+        :func:`kernel_residuals` of the solve (None if not evaluated).
+    solve_s : float
+        Wall time of the solve (when it was computed).
+    iterations : int
+        Successive-approximation sweeps of the solve.
     from_cache : bool
     """
 
@@ -853,8 +984,8 @@ class ObserverKernels:
     M0: np.ndarray
     Nc0: np.ndarray
     jumps: tuple = ()
-    residuals: dict = field(default_factory=dict)
-    solve_time: float = float("nan")
+    residuals: ObserverKernelResiduals | None = None
+    solve_s: float = float("nan")
     iterations: int = 0
     from_cache: bool = False
 
@@ -907,8 +1038,8 @@ class ObserverKernels:
 
 
 def _cache_key(params: PlateParameters, n: int, condition: str, nx: int, tol: float) -> str:
-    return cache_key({"params": params.as_dict(), "n": n, "x1_condition": condition, "nx": nx,
-                      "tol": tol, "solver": SOLVER_VERSION})
+    """Key of the kernel file: plate parameters, mode, x = 1 condition, grid, tolerance, solver version."""
+    return kernel_cache_key(params, n, SOLVER_VERSION, x1_condition=condition, nx=nx, tol=tol)
 
 
 def observer_kernels(
@@ -936,23 +1067,23 @@ def observer_kernels(
     n = check_mode(n)
     if x1_condition not in X1_CONDITIONS:
         raise ParameterError(f"x1_condition = {x1_condition!r} must be one of {X1_CONDITIONS}")
-    if isinstance(nx, bool) or not isinstance(nx, (int, np.integer)) or nx < 4:
-        raise ParameterError(f"kernel grid nx = {nx!r} must be an integer >= 4")
-    nx = int(nx)
+    nx = _check_nx(nx)
 
+    # The file's arrays keep their names ("solve_time" holds solve_s, "residuals" the JSON of
+    # ObserverKernelResiduals.as_dict() or {}), so files written before stay valid.
     def compute() -> dict[str, np.ndarray]:
         sol = solve_observer_kernels(params, n, x1_condition, nx=nx, tol=tol)
-        res = kernel_residuals(sol) if residuals else {}
-        jarr = np.array([[jp.i, jp.j, jp.slope, jp.value] for jp in sol.jumps], dtype=float).reshape(-1, 4)
-        return {"x": sol.x, "M0": sol.M[:, 0].copy(), "Nc0": sol.Nc[:, 0].copy(), "jumps": jarr,
-                "residuals": np.array(json.dumps(res)), "solve_time": np.array(sol.solve_time),
+        res = kernel_residuals(sol).as_dict() if residuals else {}
+        return {"x": sol.x, "M0": sol.M[:, 0].copy(), "Nc0": sol.Nc[:, 0].copy(),
+                "jumps": jumps_to_array(sol.jumps),
+                "residuals": np.array(json.dumps(res)), "solve_time": np.array(sol.solve_s),
                 "iterations": np.array(sol.iterations)}
 
     # with residuals it is a different file (they cost O(nx^3) to evaluate)
     prefix = "observer-residuals" if residuals else "observer"
     z, hit = cached_arrays(prefix, _cache_key(params, n, x1_condition, nx, tol), compute, cache_dir, use_cache)
     res = json.loads(str(z["residuals"]))
-    jumps = tuple(Jump(int(a), int(b), float(sl), float(v)) for a, b, sl, v in z["jumps"])
     return ObserverKernels(params=params, n=n, x1_condition=x1_condition, x=z["x"], M0=z["M0"], Nc0=z["Nc0"],
-                           jumps=jumps, residuals=res, solve_time=float(z["solve_time"]),
-                           iterations=int(z["iterations"]), from_cache=hit)
+                           jumps=jumps_from_array(z["jumps"], CornerJump),
+                           residuals=ObserverKernelResiduals.from_dict(res) if res else None,
+                           solve_s=float(z["solve_time"]), iterations=int(z["iterations"]), from_cache=hit)

@@ -74,12 +74,12 @@ def test_error_condition_from_riemann_input(n):
 def test_boundary_conditions_hold(n, condition):
     sol = solve_observer_kernels(P, n, condition, nx=32)
     res = kernel_residuals(sol)
-    scale = res["scale"]
-    assert res["bc_M_diagonal"] <= 1e-13 * scale
-    assert res["bc_N_diagonal"] <= 1e-13 * scale
-    assert res["omega_definition"] <= 1e-13 * scale
-    assert res["bc_x1"] <= 2e-4 * scale            # Simpson against the solver's trapezoid
-    assert res["pde_max"] <= 5e-3 * scale
+    scale = res.scale
+    assert res.bc_M_diagonal <= 1e-13 * scale
+    assert res.bc_N_diagonal <= 1e-13 * scale
+    assert res.omega_definition <= 1e-13 * scale
+    assert res.bc_x1 <= 2e-4 * scale            # Simpson against the solver's trapezoid
+    assert res.pde_max <= 5e-3 * scale
     # Omega is lower triangular (docs/model.md, section 3, item 8)
     assert np.all(sol.Omega[:, np.triu_indices(3)[0], np.triu_indices(3)[1]] == 0.0)
 
@@ -135,8 +135,8 @@ def test_pde_residual_falls_on_refinement():
     """Centred-difference residuals fall (about first order: the O(h^2) error is not smooth on the grid)."""
     grids = np.array([20, 40, 80])
     r = [kernel_residuals(solve_observer_kernels(P, 3, nx=nx)) for nx in grids]
-    pde = np.array([x["pde_max"] for x in r])
-    x1 = np.array([x["bc_x1"] for x in r])
+    pde = np.array([x.pde_max for x in r])
+    x1 = np.array([x.bc_x1 for x in r])
     assert -np.polyfit(np.log(grids), np.log(pde), 1)[0] > 0.6, pde      # measured 0.70
     assert -np.polyfit(np.log(grids), np.log(x1), 1)[0] > 1.5, x1        # measured ~1.8
 
