@@ -64,6 +64,25 @@ def _finite3(name: str, v, size: int = 3) -> np.ndarray:
     return a
 
 
+def _local_block(G: np.ndarray, N: int) -> np.ndarray:
+    """The local coupling ``G(x) v`` as a ``(3 N, 3 N)`` matrix on component-major node vectors."""
+    Mb = np.zeros((3 * N, 3 * N))
+    idx = np.arange(N)
+    for c in range(3):
+        for d in range(3):
+            Mb[c * N + idx, d * N + idx] = G[:, c, d]
+    return Mb
+
+
+def _volterra_block(Fv: np.ndarray, W: np.ndarray, N: int) -> np.ndarray:
+    """``int_0^x F(x, y) v(y) dy`` as a ``(3 N, 3 N)`` matrix: cell-rule weights ``W`` times ``F`` on the grid."""
+    Mb = np.empty((3 * N, 3 * N))
+    for c in range(3):
+        for d in range(3):
+            Mb[c * N:(c + 1) * N, d * N:(d + 1) * N] = W * Fv[:, :, c, d]
+    return Mb
+
+
 class ModalObserver:
     """Observer of mode ``n`` on a uniform grid, with an exact discrete-time step.
 
@@ -159,51 +178,65 @@ class ModalObserver:
 
     # ------------------------------------------------------------------ continuous-time model
     def _build(self) -> None:
-        m, N, nx = self.model, self.nx + 1, self.nx
-        x = self.x
+        """The continuous-time system ``s' = A s + B u`` on the grid (``docs/observer.md``, section 4).
+
+        Steps: the state and input layout (:meth:`_layout`), the right-hand
+        side on the full grids (:meth:`_full_operators`), the maps from the
+        state and the inputs to the full grids, with the boundary conditions
+        (:meth:`_grid_maps`); ``A`` and ``B`` are the operators' state rows
+        composed with those maps.
+        """
+        self._layout()
+        Lv, Lu = self._full_operators()
+        self.full_operator, self.full_input = Lv, Lu
+        Ps, Pu = self._grid_maps()
+        self.P_s, self.P_u = Ps, Pu
+        Lr = Lv[self._rows]
+        self.A = Lr @ Ps
+        self.B = Lr @ Pu + Lu[self._rows]
+
+    def _layout(self) -> None:
+        """Sizes and slices of the state ``s``, the inputs ``u = [y, U]`` and the full vector ``v``.
+
+        ``v = [Zh (3 N), Yh (3 N), Xh (3)]`` on all ``N = nx + 1`` nodes; the
+        state keeps ``Zh`` at nodes ``0..nx-1`` and ``Yh`` at ``1..nx``. Also the
+        cell-rule weights of the integrals (``_W``, and ``weights`` for ``int_0^1``).
+        """
+        N, nx = self.nx + 1, self.nx
         self.N = N
         self.n_state = 6 * nx + 3
-        nm = self.n_meas
-        self.n_input = nm + 3
-        iU = slice(nm, nm + 3)             # columns of U in u = [y, U]
+        self.n_input = self.n_meas + 3
         self.n_full = 6 * N + 3
         self.sl_Z = slice(0, 3 * nx)
         self.sl_Y = slice(3 * nx, 6 * nx)
         self.sl_X = slice(6 * nx, 6 * nx + 3)
-        Dz = upwind_derivative(nx, self.order, "right")
-        Dy = upwind_derivative(nx, self.order, "left")
         W = cumulative_weights(nx, 6 if self.order == 5 else 4)
         self.weights = W[-1].copy()
         self._W = W
+
+    def _full_operators(self) -> tuple[np.ndarray, np.ndarray]:
+        """Right-hand side on the full vector and on the inputs: ``v' = Lv v + Lu u``.
+
+        Transport by upwind-biased differences, the local couplings, the
+        Volterra terms by the cell rule, ``F13 X``, ``F23 X`` with the measured
+        X (if the design includes them), the output injection
+        ``P-(x) (Z(0) - Zh(0))``, ``P+(x) (Z(0) - Zh(0))`` and
+        ``Xh' = A X + Sigma Z(0) + Lx (X - Xh)``.
+        """
+        m, N, nx, x = self.model, self.N, self.nx, self.x
+        Dz = upwind_derivative(nx, self.order, "right")
+        Dy = upwind_derivative(nx, self.order, "left")
         Xg, Yg = x[:, None], x[None, :]
-
-        def local(G):
-            Mb = np.zeros((3 * N, 3 * N))
-            idx = np.arange(N)
-            for c in range(3):
-                for d in range(3):
-                    Mb[c * N + idx, d * N + idx] = G[:, c, d]
-            return Mb
-
-        def volt(F):
-            Fv = F(Xg, Yg)
-            Mb = np.empty((3 * N, 3 * N))
-            for c in range(3):
-                for d in range(3):
-                    Mb[c * N:(c + 1) * N, d * N:(d + 1) * N] = W * Fv[:, :, c, d]
-            return Mb
-
         zs, ys, xs = slice(0, 3 * N), slice(3 * N, 6 * N), slice(6 * N, 6 * N + 3)
-        # right-hand side on the full vector v = [Zh, Yh, Xh] (Lv) and on the inputs (Lu)
         Lv = np.zeros((self.n_full, self.n_full))
         Lu = np.zeros((self.n_full, self.n_input))
         for c in range(3):
             Lv[c * N:(c + 1) * N, c * N:(c + 1) * N] += m.lam[c] * Dz
             Lv[3 * N + c * N:3 * N + (c + 1) * N, 3 * N + c * N:3 * N + (c + 1) * N] -= m.lam[c] * Dy
-        Lv[zs, zs] += local(m.Gzz(x)) + volt(m.F14)
-        Lv[zs, ys] += local(m.Gzy(x)) + volt(m.F15)
-        Lv[ys, zs] += local(m.Gyz(x)) + volt(m.F24)
-        Lv[ys, ys] += local(m.Gyy(x)) + volt(m.F25)
+        Lv[zs, zs] += _local_block(m.Gzz(x), N) + _volterra_block(m.F14(Xg, Yg), self._W, N)
+        Lv[zs, ys] += _local_block(m.Gzy(x), N) + _volterra_block(m.F15(Xg, Yg), self._W, N)
+        Lv[ys, zs] += _local_block(m.Gyz(x), N) + _volterra_block(m.F24(Xg, Yg), self._W, N)
+        Lv[ys, ys] += _local_block(m.Gyy(x), N) + _volterra_block(m.F25(Xg, Yg), self._W, N)
         if self.design.include_F13_F23:
             F13, F23 = m.F13(x), m.F23(x)
             for c in range(3):
@@ -220,8 +253,15 @@ class ModalObserver:
         Lu[xs, 0:3] = m.Sigma
         Lu[xs, 3:6] = m.A + self.Lx
         Lv[xs, xs] = -self.Lx
-        self.full_operator, self.full_input = Lv, Lu
-        # maps to the full grids: v = P_s s + P_u u
+        return Lv, Lu
+
+    def _grid_maps(self) -> tuple[np.ndarray, np.ndarray]:
+        """Maps to the full grids, ``v = P_s s + P_u u``, with the boundary conditions.
+
+        ``Yh(0) = C Z(0) + D X`` (measured) and ``Zh(1)`` from :meth:`_fill_x1`;
+        stores the state rows of ``v`` as ``_rows``.
+        """
+        m, N, nx = self.model, self.N, self.nx
         rows = np.array([c * N + j for c in range(3) for j in range(nx)]
                         + [3 * N + c * N + j for c in range(3) for j in range(1, N)]
                         + [6 * N, 6 * N + 1, 6 * N + 2])
@@ -232,11 +272,9 @@ class ModalObserver:
         for c in range(3):               # Yh(0) = C Z(0) + D X (measured)
             Pu[3 * N + c * N, 0:3] = m.C[c]
             Pu[3 * N + c * N, 3:6] = m.D[c]
-        self._fill_x1(Ps, Pu, iU)
-        self.P_s, self.P_u = Ps, Pu
-        Lr = Lv[rows]
-        self.A = Lr @ Ps
-        self.B = Lr @ Pu + Lu[rows]
+        nm = self.n_meas
+        self._fill_x1(Ps, Pu, slice(nm, nm + 3))    # columns of U in u = [y, U]
+        return Ps, Pu
 
     def _fill_x1(self, Ps: np.ndarray, Pu: np.ndarray, iU: slice) -> None:
         """Rows of ``Zh(1)`` in ``Ps``, ``Pu`` and the maps of the ``Y(1)``, ``alpha(1)`` used at x = 1.

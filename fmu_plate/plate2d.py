@@ -185,7 +185,7 @@ def _blas_single(method):
     return wrapper
 
 
-# Decompositions are immutable and cost seconds, so instances with the same
+# Decompositions are immutable and expensive, so instances with the same
 # (params, grid, damping, blocks) in one process share them (e.g. two FMU
 # instances, or a rebuilt instance after a rollback test).
 _DECOMP_CACHE: "OrderedDict[tuple, dict]" = OrderedDict()
@@ -734,10 +734,10 @@ class PlateModel:
     -----
     The state is the vector of modal coordinates of the kept eigenmodes of every
     block (one of each complex-conjugate pair: trajectories are real). Set-up
-    diagonalises ``len(blocks)`` dense generators of size ``2 (3 nx_nodes)``:
-    3 to 4 s for the default grid (109 blocks of 198) on 2 cores, shared by later
-    instances with the same parameters in the process. A step costs O(unknowns),
-    about 60 us at the default grid.
+    diagonalises ``len(blocks)`` dense generators of size ``2 (3 nx_nodes)``
+    (109 blocks of 198 at the default grid), shared by later instances with the
+    same parameters in the process. A step costs O(unknowns). Set-up and step
+    times are measured by ``benchmarks/plant.py`` (``docs/speed.md``, section 3).
     """
 
     def __init__(
@@ -839,45 +839,106 @@ class PlateModel:
         return M, C, K, Kc, B
 
     def _build(self) -> None:
+        """Set up the shared decomposition: modes of every built block, y transforms, edge maps.
+
+        Every attribute this method (and the steps it calls) sets is shared by
+        later instances with the same key through ``_DECOMP_CACHE`` (see
+        ``__init__``), so the steps store only those attributes and pass
+        intermediate values on as return values. The steps: :meth:`_decompose_block` per block (eigen-
+        decomposition of its generator), :meth:`_store_modes` (padded modal
+        arrays and Gram matrices), :meth:`_build_transforms` (y transforms,
+        station and load maps) and :meth:`_build_edge_maps`. The decoupling in y
+        is ``docs/model.md``, section 6.
+        """
         g, p = self.grid, self.params
-        ny, n1 = g.ny, g.nx_nodes
-        N = 3 * n1  # padded block layout: [w, alpha, beta] on the x nodes
-        kidx = self.blocks
-        nb = kidx.size
-        self._n1, self._N = n1, N
-        decomp = []
-        for k in kidx:
-            M, C, K, Kc, B = self.block_matrices(int(k))
-            n = M.shape[0]
-            cf = sla.cho_factor(M)
-            A = np.zeros((2 * n, 2 * n))
-            A[:n, n:] = np.eye(n)
-            A[n:, :n] = -sla.cho_solve(cf, K)
-            A[n:, n:] = -sla.cho_solve(cf, C)
-            lam, V = sla.eig(A, overwrite_a=False, check_finite=False)
-            Vinv = sla.solve(V, np.eye(2 * n), check_finite=False)
-            # A near-defective generator (ill-conditioned eigenvectors) would make
-            # the modal stepper lose accuracy: refuse it rather than step garbage.
-            cond = np.linalg.norm(V) * np.linalg.norm(Vinv) / (2 * n)
-            if not np.isfinite(cond) or cond > MAX_EIGVEC_CONDITION:
-                raise PlateError(
-                    f"block k = {k}: the generator is too close to defective for the modal stepper "
-                    f"(eigenvector condition {cond:.2e}); change damping or the grid"
-                )
-            keep = lam.imag >= 0.0  # conjugate partners are implied (real trajectories)
-            wgt = np.where(lam.imag > 0.0, 2.0, 1.0)[keep]
-            gain = Vinv[keep][:, n:] @ sla.cho_solve(cf, B)
-            rows = np.arange(2 * N) if n == N else np.concatenate([np.arange(2 * n1, N), N + np.arange(2 * n1, N)])
-            kx = self._mode_wavenumbers(V[:n, keep], n // n1)
-            decomp.append((n, rows, lam[keep], V[:, keep] * wgt, Vinv[keep], gain, M, Kc, kx))
+        n1 = g.nx_nodes
+        self._n1, self._N = n1, 3 * n1  # padded block layout: [w, alpha, beta] on the x nodes
+        decomp = [self._decompose_block(int(k)) for k in self.blocks]
+        mu, kap, sig = (s[self.blocks] for s in _y_symbols(g.ny, p.L))
+        self._store_modes(decomp, mu, kap)
+        self._build_transforms(mu, sig)
+        self._build_edge_maps()
+
+    def _decompose_block(self, k: int) -> tuple:
+        """Eigendecomposition of the first-order generator of x-block ``k``.
+
+        ``[q; v]' = A [q; v]`` with ``A = [[0, I], [-M^-1 K, -M^-1 C]]``
+        (:meth:`block_matrices`). Of each complex-conjugate pair only the mode
+        with ``Im lambda > 0`` is kept (trajectories are real), its eigenvector
+        weighted by 2.
+
+        Returns
+        -------
+        tuple
+            ``(n, rows, lam, V, Vinv, gain, M, Kc, kx)``: block size, its rows in
+            the padded ``[q; v]`` layout, kept eigenvalues, weighted
+            eigenvectors, rows of ``V^-1``, modal gains of the loads, the mass
+            and strain-energy matrices and the modes' x wavenumbers.
+
+        Raises
+        ------
+        PlateError
+            If the eigenvectors are too ill-conditioned for the modal stepper.
+        """
+        n1, N = self._n1, self._N
+        M, C, K, Kc, B = self.block_matrices(k)
+        n = M.shape[0]
+        cf = sla.cho_factor(M)
+        A = np.zeros((2 * n, 2 * n))
+        A[:n, n:] = np.eye(n)
+        A[n:, :n] = -sla.cho_solve(cf, K)
+        A[n:, n:] = -sla.cho_solve(cf, C)
+        lam, V = sla.eig(A, overwrite_a=False, check_finite=False)
+        Vinv = sla.solve(V, np.eye(2 * n), check_finite=False)
+        # A near-defective generator (ill-conditioned eigenvectors) would make
+        # the modal stepper lose accuracy: refuse it rather than step garbage.
+        cond = np.linalg.norm(V) * np.linalg.norm(Vinv) / (2 * n)
+        if not np.isfinite(cond) or cond > MAX_EIGVEC_CONDITION:
+            raise PlateError(
+                f"block k = {k}: the generator is too close to defective for the modal stepper "
+                f"(eigenvector condition {cond:.2e}); change damping or the grid"
+            )
+        keep = lam.imag >= 0.0  # conjugate partners are implied (real trajectories)
+        wgt = np.where(lam.imag > 0.0, 2.0, 1.0)[keep]
+        gain = Vinv[keep][:, n:] @ sla.cho_solve(cf, B)
+        rows = np.arange(2 * N) if n == N else np.concatenate([np.arange(2 * n1, N), N + np.arange(2 * n1, N)])
+        kx = self._mode_wavenumbers(V[:n, keep], n // n1)
+        return n, rows, lam[keep], V[:, keep] * wgt, Vinv[keep], gain, M, Kc, kx
+
+    def _block_grams(self, n: int, rows: np.ndarray, M: np.ndarray, Kc: np.ndarray,
+                     mu: float, kap: float) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+        """Gram matrices of one block in the padded ``[q; v]`` layout.
+
+        ``Omega_a`` (H1 norms of the positions, L2 of the rates) and the
+        conserved energy ``(q^T Kc q + v^T M v) / 2`` (``docs/model.md``, section 1.3).
+        """
+        n1, N = self._n1, self._N
+        Mx, Kx = self.xel.M, self.xel.K
+        h1 = mu * (Mx + Kx) + kap * Mx
+        Go = np.zeros((2 * N, 2 * N))
+        for f in range(3) if n == N else (2,):
+            s = slice(f * n1, (f + 1) * n1)
+            t = slice(N + f * n1, N + (f + 1) * n1)
+            Go[s, s] = h1
+            Go[t, t] = mu * Mx
+        Gh = np.zeros((2 * N, 2 * N))
+        q = rows[:n]
+        Gh[np.ix_(q, q)] = 0.5 * Kc
+        Gh[np.ix_(q + N, q + N)] = 0.5 * M
+        return sp.csr_matrix(Go), sp.csr_matrix(Gh)
+
+    def _store_modes(self, decomp: list, mu: np.ndarray, kap: np.ndarray) -> None:
+        """Pad the blocks' modes to a common count and store the modal arrays and Gram matrices.
+
+        Padding modes have ``lam = 0``, zero gain and a zero state.
+        """
+        N, nb = self._N, len(decomp)
         mmax = max(d[2].size for d in decomp)
         lam_all = np.zeros((nb, mmax), complex)  # padding: lam = 0, zero gain, zero state
         gain_all = np.zeros((nb, mmax, 3), complex)
         kx_all = np.zeros((nb, mmax))
         V_all = np.zeros((nb, 2 * N, mmax), complex)
         Vinv_all = np.zeros((nb, mmax, 2 * N), complex)
-        mu, kap, sig = (s[kidx] for s in _y_symbols(ny, p.L))
-        Mx, Kx = self.xel.M, self.xel.K
         gram_o, gram_h = [], []
         for b, (n, rows, lam, V, Vinv, gain, M, Kc, kx) in enumerate(decomp):
             m = lam.size
@@ -886,21 +947,9 @@ class PlateModel:
             gain_all[b, :m] = gain
             V_all[b][np.ix_(rows, np.arange(m))] = V
             Vinv_all[b][np.ix_(np.arange(m), rows)] = Vinv
-            # Gram matrices in the padded [q; v] layout: Omega_a (H1 norms of the
-            # positions, L2 of the rates) and the conserved energy.
-            h1 = mu[b] * (Mx + Kx) + kap[b] * Mx
-            Go = np.zeros((2 * N, 2 * N))
-            for f in range(3) if n == N else (2,):
-                s = slice(f * n1, (f + 1) * n1)
-                t = slice(N + f * n1, N + (f + 1) * n1)
-                Go[s, s] = h1
-                Go[t, t] = mu[b] * Mx
-            Gh = np.zeros((2 * N, 2 * N))
-            q = rows[:n]
-            Gh[np.ix_(q, q)] = 0.5 * Kc
-            Gh[np.ix_(q + N, q + N)] = 0.5 * M
-            gram_o.append(sp.csr_matrix(Go))
-            gram_h.append(sp.csr_matrix(Gh))
+            Go, Gh = self._block_grams(n, rows, M, Kc, mu[b], kap[b])
+            gram_o.append(Go)
+            gram_h.append(Gh)
         self._lam = lam_all
         self._kx = kx_all
         self._gain = gain_all
@@ -910,7 +959,14 @@ class PlateModel:
         self._gram_ham = sp.block_diag(gram_h, format="csr")
         self._n_modes = np.array([d[2].size for d in decomp])
         self._lam_max = float(max(d[2].real.max() for d in decomp))
-        # y transforms restricted to the built blocks, and station maps
+
+    def _build_transforms(self, mu: np.ndarray, sig: np.ndarray) -> None:
+        """y transforms restricted to the built blocks, the station maps and the load transforms.
+
+        Inputs: station values -> piecewise-linear nodal values -> consistent
+        loads -> transform (U1, U2 on the sine space, U3 on the cosine space).
+        """
+        g, ny, kidx = self.grid, self.grid.ny, self.blocks
         S, Cc, D = y_transforms(ny)
         self._S_full, self._C_full, self._D = S, Cc, D
         self._S, self._C = S[:, kidx], Cc[:, kidx]
@@ -919,8 +975,6 @@ class PlateModel:
         # alpha_y on the edge: the L2 projection of d/dy of the sine-space trace onto
         # the cosine space is diagonal in k: d_k = (sigma_k / mu_k) alpha_k.
         self._dy = np.where(sig != 0.0, sig / mu, 0.0)
-        # inputs: station values -> piecewise-linear nodal values -> consistent loads
-        # -> transform (U1, U2 on the sine space, U3 on the cosine space)
         Iy = np.zeros((ny + 1, g.stations))
         r = np.arange(g.ny_per_station + 1) / g.ny_per_station
         for j in range(g.stations - 1):
@@ -936,7 +990,6 @@ class PlateModel:
         if not self._all_blocks:
             rest = np.setdiff1d(np.arange(ny + 1), kidx)
             self._T_rest = np.concatenate([T_sin[rest], T_cos[rest]])
-        self._build_edge_maps()
 
     def _build_edge_maps(self) -> None:
         """Reconstruction rows of the edge traces (part of the shared decomposition).
