@@ -25,7 +25,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from fmu_plate.parameters import PlateParameters
+from fmu_common.parameters import PlateParameters
 
 from .cache import cache_key
 

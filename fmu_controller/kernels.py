@@ -1090,7 +1090,7 @@ def solve_kernels(params: PlateParameters, n: int, design: StateFeedbackDesign |
     ----------
     params : PlateParameters
     n : int
-        Mode, ``n >= 0`` (:func:`fmu_plate.check_mode`).
+        Mode, ``n >= 0`` (:func:`fmu_common.check_mode`).
     design : StateFeedbackDesign, optional
         Decay rates; ``delta = (5, 5, 5)`` by default.
     dx : float
