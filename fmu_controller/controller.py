@@ -186,10 +186,7 @@ class PlateControllerCore:
         od = ObserverDesign(s.l, x1_condition="collocated" if s.collocated else "corrected")
         self.modes: list[OutputFeedback] = []
         for n in range(s.N + 1):
-            # M(., 0), N(., 0) on the observer's own grid: second order, ~1e-4 at 50 cells, and a
-            # cold start stays within seconds (the observer's default, 2 nx, costs 4x more)
-            ob = ModalObserver(p, n, od, nx=s.observer_nx, dt=self.dt, kernel_nx=max(s.observer_nx, 50),
-                               cache_dir=cache_dir)
+            ob = ModalObserver(p, n, od, nx=s.observer_nx, dt=self.dt, cache_dir=cache_dir)  # kernels: kernel_grid
             law = StateFeedbackLaw(feedback_gains(p, n, sf, dx=s.kernel_dx, cache_dir=cache_dir), ob.x)
             self.modes.append(OutputFeedback.from_law(ob, law, s.x1_extrapolation if s.collocated else 0.0))
         self.x_field = np.linspace(0.0, 1.0, s.field_rows)

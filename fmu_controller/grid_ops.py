@@ -1,4 +1,5 @@
-"""Grid operators of the modal observers: upwind-biased differences and cumulative integrals.
+"""Grid operators of the modal observers: upwind-biased differences, cumulative integrals,
+local couplings and Volterra terms as block matrices.
 
 The observers (:mod:`fmu_controller.observer`) and the modal plant simulator of the
 verification package (``verification.modal_sim``) build their transport terms and
@@ -11,7 +12,7 @@ from typing import Literal
 
 import numpy as np
 
-__all__ = ["upwind_derivative", "cumulative_weights"]
+__all__ = ["upwind_derivative", "cumulative_weights", "local_block", "volterra_block"]
 
 
 def _fd_weights(offsets: np.ndarray) -> np.ndarray:
@@ -88,3 +89,22 @@ def cumulative_weights(nx: int, npts: int = 6) -> np.ndarray:
     W = np.zeros((N, N))
     W[1:] = np.cumsum(cells, axis=0)
     return W
+
+
+def local_block(G: np.ndarray, N: int) -> np.ndarray:
+    """The local coupling ``G(x) v`` as a ``(3 N, 3 N)`` matrix on component-major node vectors."""
+    Mb = np.zeros((3 * N, 3 * N))
+    idx = np.arange(N)
+    for c in range(3):
+        for d in range(3):
+            Mb[c * N + idx, d * N + idx] = G[:, c, d]
+    return Mb
+
+
+def volterra_block(Fv: np.ndarray, W: np.ndarray, N: int) -> np.ndarray:
+    """``int_0^x F(x, y) v(y) dy`` as a ``(3 N, 3 N)`` matrix: cell-rule weights ``W`` times ``F`` on the grid."""
+    Mb = np.empty((3 * N, 3 * N))
+    for c in range(3):
+        for d in range(3):
+            Mb[c * N:(c + 1) * N, d * N:(d + 1) * N] = W * Fv[:, :, c, d]
+    return Mb

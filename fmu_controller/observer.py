@@ -40,12 +40,12 @@ import scipy.linalg as sla
 
 from fmu_common.parameters import ParameterError, PlateParameters, check_mode
 
-from .grid_ops import cumulative_weights, upwind_derivative
+from .grid_ops import cumulative_weights, local_block, upwind_derivative, volterra_block
 from .observer_kernels import ObserverDesign, ObserverKernels, observer_kernels, x1_condition
 from .cache import cache_key, cached_arrays
 from .riemann import ModalFields, RiemannModel
 
-__all__ = ["ModalObserver", "MeasurementError"]
+__all__ = ["ModalObserver", "MeasurementError", "kernel_grid"]
 
 Hold = Literal["foh", "zoh"]
 
@@ -64,23 +64,12 @@ def _finite3(name: str, v, size: int = 3) -> np.ndarray:
     return a
 
 
-def _local_block(G: np.ndarray, N: int) -> np.ndarray:
-    """The local coupling ``G(x) v`` as a ``(3 N, 3 N)`` matrix on component-major node vectors."""
-    Mb = np.zeros((3 * N, 3 * N))
-    idx = np.arange(N)
-    for c in range(3):
-        for d in range(3):
-            Mb[c * N + idx, d * N + idx] = G[:, c, d]
-    return Mb
-
-
-def _volterra_block(Fv: np.ndarray, W: np.ndarray, N: int) -> np.ndarray:
-    """``int_0^x F(x, y) v(y) dy`` as a ``(3 N, 3 N)`` matrix: cell-rule weights ``W`` times ``F`` on the grid."""
-    Mb = np.empty((3 * N, 3 * N))
-    for c in range(3):
-        for d in range(3):
-            Mb[c * N:(c + 1) * N, d * N:(d + 1) * N] = W * Fv[:, :, c, d]
-    return Mb
+def kernel_grid(nx: int) -> int:
+    """Cells of the grid on which the observer kernels ``M(., 0)``, ``N(., 0)`` are solved for an
+    observer of ``nx`` cells: the observer's own grid, at least 50 cells (the kernels are second
+    order, about 1e-4 at 50 cells, ``docs/observer.md``; a finer kernel grid costs a slower cold
+    start and changes the observer's estimates by that error only)."""
+    return max(int(nx), 50)
 
 
 class ModalObserver:
@@ -107,7 +96,7 @@ class ModalObserver:
         Precomputed ``M(., 0)``, ``N(., 0)``; by default :func:`observer_kernels`
         (disk cache) on a grid of ``kernel_nx`` cells.
     kernel_nx : int, optional
-        Kernel grid (default ``max(2 nx, 100)``).
+        Kernel grid (default :func:`kernel_grid` of ``nx``).
     cache_dir : path, optional
         Kernel cache directory (see :func:`observer_kernels`).
 
@@ -151,7 +140,7 @@ class ModalObserver:
         self.order = int(order)
         self.x = np.linspace(0.0, 1.0, self.nx + 1)
         if kernels is None:
-            knx = max(2 * self.nx, 100) if kernel_nx is None else kernel_nx
+            knx = kernel_grid(self.nx) if kernel_nx is None else kernel_nx
             kernels = observer_kernels(params, self.n, self.design.x1_condition, nx=knx, cache_dir=cache_dir)
         elif (kernels.n != self.n or kernels.x1_condition != self.design.x1_condition
               or kernels.params != params):
@@ -233,10 +222,10 @@ class ModalObserver:
         for c in range(3):
             Lv[c * N:(c + 1) * N, c * N:(c + 1) * N] += m.lam[c] * Dz
             Lv[3 * N + c * N:3 * N + (c + 1) * N, 3 * N + c * N:3 * N + (c + 1) * N] -= m.lam[c] * Dy
-        Lv[zs, zs] += _local_block(m.Gzz(x), N) + _volterra_block(m.F14(Xg, Yg), self._W, N)
-        Lv[zs, ys] += _local_block(m.Gzy(x), N) + _volterra_block(m.F15(Xg, Yg), self._W, N)
-        Lv[ys, zs] += _local_block(m.Gyz(x), N) + _volterra_block(m.F24(Xg, Yg), self._W, N)
-        Lv[ys, ys] += _local_block(m.Gyy(x), N) + _volterra_block(m.F25(Xg, Yg), self._W, N)
+        Lv[zs, zs] += local_block(m.Gzz(x), N) + volterra_block(m.F14(Xg, Yg), self._W, N)
+        Lv[zs, ys] += local_block(m.Gzy(x), N) + volterra_block(m.F15(Xg, Yg), self._W, N)
+        Lv[ys, zs] += local_block(m.Gyz(x), N) + volterra_block(m.F24(Xg, Yg), self._W, N)
+        Lv[ys, ys] += local_block(m.Gyy(x), N) + volterra_block(m.F25(Xg, Yg), self._W, N)
         if self.design.include_F13_F23:
             F13, F23 = m.F13(x), m.F23(x)
             for c in range(3):

@@ -1032,11 +1032,6 @@ class PlateModel:
 
     # ------------------------------------------------------------------ properties
     @property
-    def n_unknowns(self) -> int:
-        """Nodal unknowns of the full 2-D system (positions only)."""
-        return self._n1 * (3 * (self.grid.ny + 1) - 4)
-
-    @property
     def spectral_abscissa(self) -> float:
         """Largest real part of the eigenvalues of the built blocks (1/s)."""
         return self._lam_max

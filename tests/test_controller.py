@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from fmu_controller.controller import MEASUREMENTS, ControllerSettings, MeasurementError, PlateControllerCore
-from fmu_controller.observer import ModalObserver
+from fmu_controller.observer import ModalObserver, kernel_grid
 from fmu_controller.observer_kernels import ObserverDesign
 from fmu_controller.output_feedback import OutputFeedback
 from fmu_controller.kernels import StateFeedbackDesign, feedback_gains
@@ -93,7 +93,7 @@ def test_fast_step_equals_the_per_mode_output_feedback(core):
     cond = "collocated" if s.collocated else "corrected"
     for n in range(s.N + 1):
         ob = ModalObserver(s.params, n, ObserverDesign(s.l, x1_condition=cond), nx=s.observer_nx, dt=1e-3,
-                           kernel_nx=max(s.observer_nx, 50))
+                           kernel_nx=kernel_grid(s.observer_nx))
         law = StateFeedbackLaw(feedback_gains(s.params, n, StateFeedbackDesign(s.delta), dx=s.kernel_dx), ob.x)
         refs.append(OutputFeedback.from_law(ob, law, s.x1_extrapolation if s.collocated else 0.0))
     held = np.zeros((s.N + 1, 3))     # the modal loads the plant held while each sample was taken

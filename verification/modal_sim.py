@@ -108,7 +108,7 @@ from typing import Callable, Literal
 import numpy as np
 import scipy.linalg as sla
 
-from fmu_controller.grid_ops import cumulative_weights, upwind_derivative
+from fmu_controller.grid_ops import cumulative_weights, local_block, upwind_derivative, volterra_block
 from fmu_controller.riemann import ModalFields, RiemannModel
 from fmu_plate.initial import ModalInitialValues
 
@@ -265,13 +265,7 @@ class RiemannPlant:
     # ---------------------------------------------------------------- building blocks
     def local_blocks(self, G: np.ndarray) -> np.ndarray:
         """Block matrix of ``V -> G(x) V`` on the full grid; ``G`` has shape ``(nx+1, 3, 3)``."""
-        N = self.N
-        M = np.zeros((3 * N, 3 * N))
-        idx = np.arange(N)
-        for c in range(3):
-            for d in range(3):
-                M[c * N + idx, d * N + idx] = G[:, c, d]
-        return M
+        return local_block(G, self.N)
 
     def volterra_blocks(self, F: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> np.ndarray:
         """Block matrix of ``V -> int_0^x F(x, y) V(y) dy`` on the full grid.
@@ -280,13 +274,7 @@ class RiemannPlant:
         ``(x_i, x_j)`` including ``j > i`` (the cell rule of the last cells looks
         up to two nodes ahead near the diagonal), where it is the smooth continuation of the kernel.
         """
-        N = self.N
-        Fv = F(self.x[:, None], self.x[None, :])  # (N, N, 3, 3)
-        M = np.empty((3 * N, 3 * N))
-        for c in range(3):
-            for d in range(3):
-                M[c * N:(c + 1) * N, d * N:(d + 1) * N] = self.W * Fv[:, :, c, d]
-        return M
+        return volterra_block(F(self.x[:, None], self.x[None, :]), self.W, self.N)
 
     def _build_full_operator(self) -> np.ndarray:
         m, N = self.model, self.N

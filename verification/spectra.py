@@ -15,7 +15,7 @@ import numpy as np
 
 from fmu_controller.kernels import StateFeedbackDesign, feedback_gains
 from verification.modal_sim import RiemannPlant
-from fmu_controller.observer import ModalObserver
+from fmu_controller.observer import ModalObserver, kernel_grid
 from fmu_controller.observer_kernels import ObserverDesign
 from fmu_controller.output_feedback import OutputFeedback
 from fmu_controller.riemann import RiemannModel
@@ -66,7 +66,7 @@ def output_feedback(params: PlateParameters, case: SpectrumCase, cache_dir=None)
     (``fmu_controller.controller.PlateControllerCore``).
     """
     design = ObserverDesign((case.l,) * 3, x1_condition=DESIGNS[case.mode])
-    ob = ModalObserver(params, case.n, design, nx=case.observer_nx, kernel_nx=max(case.observer_nx, 50),
+    ob = ModalObserver(params, case.n, design, nx=case.observer_nx, kernel_nx=kernel_grid(case.observer_nx),
                        cache_dir=cache_dir)
     g = feedback_gains(params, case.n, StateFeedbackDesign((case.delta,) * 3), dx=0.01, cache_dir=cache_dir)
     return OutputFeedback.from_law(ob, StateFeedbackLaw(g, ob.x))
