@@ -17,7 +17,8 @@ import numbers
 from dataclasses import dataclass, fields
 from typing import Callable
 
-__all__ = ["PlateParameters", "PhysicalPlate", "ParameterError", "check_finite", "check_mode", "check_positive"]
+__all__ = ["PlateParameters", "PhysicalPlate", "ParameterError", "check_finite", "check_int", "check_mode",
+           "check_nonnegative", "check_positive"]
 
 
 class ParameterError(ValueError):
@@ -34,6 +35,28 @@ def check_finite(name: str, value: object) -> float:
         raise ParameterError(f"{name} = {value!r} is not a number") from exc
     if not math.isfinite(v):
         raise ParameterError(f"{name} = {v!r} must be finite")
+    return v
+
+
+def check_nonnegative(name: str, value: object) -> float:
+    """``float(value)`` if it is a finite number >= 0, else a ParameterError naming it."""
+    v = check_finite(name, value)
+    if v < 0.0:
+        raise ParameterError(f"{name} = {v!r} must be >= 0")
+    return v
+
+
+def check_int(name: str, value: object, lo: int, hi: int | None = None) -> int:
+    """``int(value)`` if it is an integer (or an integral float) in ``lo..hi``, else a ParameterError."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        else:
+            raise ParameterError(f"{name} = {value!r} must be an integer")
+    v = int(value)
+    if v < lo or (hi is not None and v > hi):
+        rng = f">= {lo}" if hi is None else f"in {lo}..{hi}"
+        raise ParameterError(f"{name} = {v} must be {rng}")
     return v
 
 

@@ -59,11 +59,10 @@ import contextlib
 import ctypes
 import functools
 import math
-import numbers
 import sys
 import threading
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, make_dataclass
 from typing import Iterator, Literal, Sequence
 
 import numpy as np
@@ -78,7 +77,7 @@ from .initial import (
     paper_modal_initial_state,
     smooth_initial_fields,
 )
-from fmu_common.parameters import ParameterError, PlateParameters
+from fmu_common.parameters import ParameterError, PlateParameters, check_int, check_nonnegative
 from fmu_common.contract import EDGE_MEASUREMENTS
 
 __all__ = [
@@ -205,29 +204,6 @@ class PlateBlowUpError(PlateError, ArithmeticError):
     """A step produced a non-finite or absurdly large state; it was not accepted."""
 
 
-def _check_int(name: str, value: object, lo: int, hi: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        else:
-            raise ParameterError(f"{name} = {value!r} must be an integer")
-    v = int(value)
-    if v < lo or (hi is not None and v > hi):
-        rng = f">= {lo}" if hi is None else f"in {lo}..{hi}"
-        raise ParameterError(f"{name} = {v} must be {rng}")
-    return v
-
-
-def _check_nonneg(name: str, value: object) -> float:
-    try:
-        v = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(f"{name} = {value!r} is not a number") from exc
-    if not math.isfinite(v) or v < 0.0:
-        raise ParameterError(f"{name} = {v!r} must be finite and >= 0")
-    return v
-
-
 # =========================================================================== grid
 @dataclass(frozen=True)
 class PlateGrid:
@@ -262,10 +238,10 @@ class PlateGrid:
     stations: int = 37
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "nx", _check_int("nx", self.nx, 1, 4096))
-        object.__setattr__(self, "x_order", _check_int("x_order", self.x_order, 1, 6))
-        object.__setattr__(self, "ny_per_station", _check_int("ny_per_station", self.ny_per_station, 1, 64))
-        object.__setattr__(self, "stations", _check_int("stations", self.stations, 3, 4097))
+        object.__setattr__(self, "nx", check_int("nx", self.nx, 1, 4096))
+        object.__setattr__(self, "x_order", check_int("x_order", self.x_order, 1, 6))
+        object.__setattr__(self, "ny_per_station", check_int("ny_per_station", self.ny_per_station, 1, 64))
+        object.__setattr__(self, "stations", check_int("stations", self.stations, 3, 4097))
 
     @property
     def ny(self) -> int:
@@ -340,8 +316,8 @@ def _lagrange(nodes: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 
 def x_element_matrices(n_el: int, order: int) -> XElement:
     """Assemble the 1-D x matrices of :class:`XElement` (exact Gauss quadrature)."""
-    n_el = _check_int("nx", n_el, 1)
-    order = _check_int("x_order", order, 1, 6)
+    n_el = check_int("nx", n_el, 1)
+    order = check_int("x_order", order, 1, 6)
     ref = _gll_nodes(order)
     gs, gw = np.polynomial.legendre.leggauss(order + 2)
     phi, dphi = _lagrange(ref, gs)
@@ -386,7 +362,7 @@ class YMatrices:
 
 def y_matrices_q1(ny: int, L: float) -> YMatrices:
     """Q1 matrices in y (dense; ``ny`` is at most a few hundred)."""
-    ny = _check_int("ny", ny, 2)
+    ny = check_int("ny", ny, 2)
     h = L / ny
     n = ny + 1
     M = np.zeros((n, n))
@@ -479,7 +455,7 @@ def assemble_reference(params: PlateParameters, grid: PlateGrid, damping: float 
     Used by the tests to check the fast block stepper; its cost is that of a
     general sparse solver (docs/model.md, section 6).
     """
-    damping = _check_nonneg("damping", damping)
+    damping = check_nonnegative("damping", damping)
     xe = x_element_matrices(grid.nx, grid.x_order)
     ym = y_matrices_q1(grid.ny, params.L)
     k = params.kGh
@@ -605,30 +581,19 @@ class PlateState:
         return PlateState(self.t, self.z.copy())
 
 
-@dataclass(frozen=True)
-class EdgeOutputs:
-    """The nine measurements on the free edge x = 0 at the stations (arrays of Ns).
+def _edge_as_array(self) -> np.ndarray:
+    """Stack in :attr:`NAMES` order, shape (9, Ns)."""
+    return np.stack([getattr(self, n) for n in self.NAMES])
 
-    ``w_x = alpha``, ``alpha_x = 0`` and ``beta_x = -alpha_y`` are the free-edge
-    conditions; ``alpha_y`` is the L2 projection of the derivative of the Q1 trace
-    onto the Q1 space (fourth-order accurate in the symbol, exact transform).
-    """
 
-    w: np.ndarray
-    w_t: np.ndarray
-    w_x: np.ndarray
-    alpha: np.ndarray
-    alpha_t: np.ndarray
-    alpha_x: np.ndarray
-    beta: np.ndarray
-    beta_t: np.ndarray
-    beta_x: np.ndarray
-
-    NAMES = EDGE_MEASUREMENTS
-
-    def as_array(self) -> np.ndarray:
-        """Stack in :attr:`NAMES` order, shape (9, Ns)."""
-        return np.stack([getattr(self, n) for n in self.NAMES])
+#: The nine measurements on the free edge x = 0 at the stations (arrays of Ns), one field
+#: per name of :data:`fmu_common.contract.EDGE_MEASUREMENTS`. ``w_x = alpha``,
+#: ``alpha_x = 0`` and ``beta_x = -alpha_y`` are the free-edge conditions; ``alpha_y`` is
+#: the L2 projection of the derivative of the Q1 trace onto the Q1 space (fourth-order
+#: accurate in the symbol, exact transform).
+EdgeOutputs = make_dataclass("EdgeOutputs", [(n, np.ndarray) for n in EDGE_MEASUREMENTS], frozen=True,
+                             namespace={"NAMES": EDGE_MEASUREMENTS, "as_array": _edge_as_array})
+EdgeOutputs.__module__ = __name__
 
 
 @dataclass(frozen=True)
@@ -755,18 +720,18 @@ class PlateModel:
         self.grid = PlateGrid() if grid is None else grid
         if not isinstance(self.grid, PlateGrid):
             raise ParameterError(f"grid must be PlateGrid, got {type(self.grid).__name__}")
-        self.damping = _check_nonneg("damping", damping)
-        self.dt_max = _check_nonneg("dt_max", dt_max)
+        self.damping = check_nonnegative("damping", damping)
+        self.dt_max = check_nonnegative("dt_max", dt_max)
         if self.dt_max == 0.0:
             raise ParameterError("dt_max = 0.0 must be > 0")
-        self.blowup_limit = _check_nonneg("blowup_limit", blowup_limit)
+        self.blowup_limit = check_nonnegative("blowup_limit", blowup_limit)
         if self.blowup_limit == 0.0:
             raise ParameterError("blowup_limit = 0.0 must be > 0")
         ny = self.grid.ny
         if blocks is None:
             kidx = np.arange(ny + 1)
         else:
-            kidx = np.unique([_check_int("block index", int(k) if isinstance(k, np.integer) else k, 0, ny) for k in blocks])
+            kidx = np.unique([check_int("block index", int(k) if isinstance(k, np.integer) else k, 0, ny) for k in blocks])
             if kidx.size == 0:
                 raise ParameterError("blocks must name at least one transform index")
         self.blocks = kidx
@@ -811,7 +776,7 @@ class PlateModel:
         """
         p, g = self.params, self.grid
         ny = g.ny
-        k = _check_int("block index k", k, 0, ny)
+        k = check_int("block index k", k, 0, ny)
         mu, kap, sig = (s[k] for s in _y_symbols(ny, p.L))
         Mx, Kx, Hx = self.xel.M, self.xel.K, self.xel.H
         Ex = Hx.T
@@ -1301,7 +1266,7 @@ class PlateModel:
         U3: np.ndarray | None = None,
     ) -> PlateState:
         """``n_steps`` calls of :meth:`step` with constant inputs."""
-        for _ in range(_check_int("n_steps", n_steps, 0)):
+        for _ in range(check_int("n_steps", n_steps, 0)):
             state = self.step(state, dt, U1, U2, U3)
         return state
 
@@ -1458,7 +1423,7 @@ class PlateModel:
             integrates the piecewise-linear FE function exactly; the two differ
             by O(h^2) (factor ``sinc^2(n pi h/(2L))`` for a sampled mode).
         """
-        n_max = _check_int("n_max", n_max, 0, self.grid.ny - 1)
+        n_max = check_int("n_max", n_max, 0, self.grid.ny - 1)
         Ws, Wc = self._projection_weights(n_max, quadrature)
         nf = self.nodal_fields(state)
         return ModalAmplitudes(

@@ -14,7 +14,6 @@ import subprocess
 import sys
 import textwrap
 import zipfile
-from ctypes import byref
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
@@ -22,17 +21,12 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-)
 from fmpy.validation import validate_fmu
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import fmu_logging  # noqa: E402
 from conftest_plate import build_elastic_plate_fmu  # noqa: E402
+from fmu_instance import FmuInstance  # noqa: E402
 from fmu_common.contract import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS  # noqa: E402
 from fmu_plate.initial import IC_FILTER_CUTOFF  # noqa: E402
 from fmu_common.parameters import PlateParameters  # noqa: E402
@@ -60,57 +54,15 @@ def md(fmu_path):
     return read_model_description(str(fmu_path))
 
 
-#: Log messages by instance name. fmpy's native logger proxy keeps one Python
-#: callback per process, so messages are routed by the instance name they carry.
-LOG: dict[str, list[tuple[int, str]]] = {}
-#: Every callbacks struct given to addLoggerProxy, kept for the process: the proxy calls the
-#: last registered logger for every FMU in the process (fmpy's default callbacks too), and a
-#: freed ctypes callback there crashes the next message of any instance.
-_CALLBACKS: list = []
+LOG = fmu_logging.LOG
 
 
-def _logger(env, instance, status, category, message):
-    LOG.setdefault(instance.decode(), []).append((int(status), message.decode(errors="replace")))
-
-
-class Plate:
-    """One fmpy instance of the FMU with a capturing logger."""
+class Plate(FmuInstance):
+    """One fmpy instance of the ElasticPlate FMU (the test grid ``SMALL`` unless overridden)."""
 
     def __init__(self, md, unzipped: str, name: str, start: dict | None = None, init: bool = True):
-        from fmpy import calloc, free
-        from fmpy.logging import addLoggerProxy
-
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        LOG[name] = []
-        self.messages = LOG[name]
-        self._cb = fmi2CallbackFunctions()
-        self._cb.logger = fmi2CallbackLoggerTYPE(_logger)
-        self._cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(self._cb))
-        _CALLBACKS.append(self._cb)
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier="ElasticPlate",
-                             instanceName=name)
-        self.fmu.instantiate(callbacks=self._cb, loggingOn=True)
-        self.t = 0.0
-        self.start = dict(SMALL, **(start or {}))
-        if init:
-            self.initialize()
-
-    def initialize(self) -> None:
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        for name, value in self.start.items():
-            if isinstance(value, bool):
-                self.fmu.setBoolean([self.vr[name]], [value])
-            elif name in SMALL:
-                self.fmu.setInteger([self.vr[name]], [int(value)])
-            else:
-                self.fmu.setReal([self.vr[name]], [float(value)])
-        self.fmu.exitInitializationMode()
-
-    def vrs(self, names) -> list[int]:
-        return [self.vr[n] for n in names]
+        super().__init__(md, unzipped, name, dict(SMALL, **(start or {})), init)
+        self.messages = self.log
 
     def set_inputs(self, U1, U2, U3) -> None:
         names = [f"U{k}[{j}]" for k in (1, 2, 3) for j in range(1, NS + 1)]
@@ -130,13 +82,6 @@ class Plate:
                   for j in range(1, NS + 1)]
         return np.array(self.fmu.getReal(self.vrs(names)))
 
-    def step(self, dt: float = 1e-3) -> None:
-        self.fmu.doStep(self.t, dt)
-        self.t += dt
-
-    def free(self) -> None:
-        self.fmu.terminate()
-        self.fmu.freeInstance()
 
 
 def loads(i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

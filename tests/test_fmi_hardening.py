@@ -27,9 +27,9 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
 
 import fmu_logging
+from fmu_instance import FmuInstance
 from fmu_common import state_bytes as sb
 
 REPO = Path(__file__).resolve().parents[1]
@@ -107,32 +107,17 @@ def unzipped(project_fmus):
         shutil.rmtree(u, ignore_errors=True)
 
 
-class Run:
+class Run(FmuInstance):
     """One instance of an FMU through fmpy: start values, smooth inputs, outputs by value reference."""
 
     def __init__(self, unzipped, callbacks, name: str, instance: str, start: dict | None = None,
                  init: bool = True):
-        self.md, unzip = unzipped[name]
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.type = {v.name: v.type for v in self.md.modelVariables}
-        self.inputs = [v.valueReference for v in self.md.modelVariables if v.causality == "input"]
-        self.outputs = [v.valueReference for v in self.md.modelVariables if v.causality == "output"]
-        self.start = {**(COARSE_PLANT if name == "ElasticPlate" else FAST_CTRL), **(start or {})}
-        LOG[instance] = []
-        self.log = LOG[instance]
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzip, modelIdentifier=name, instanceName=instance)
-        self.fmu.instantiate(callbacks=callbacks, loggingOn=False)
+        md, unzip = unzipped[name]
+        super().__init__(md, unzip, instance, {**(COARSE_PLANT if name == "ElasticPlate" else FAST_CTRL),
+                                               **(start or {})}, init, logging_on=False)
+        self.inputs = [v.valueReference for v in md.modelVariables if v.causality == "input"]
+        self.outputs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
         self.k = 0
-        if init:
-            self.initialize()
-
-    def initialize(self) -> None:
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        for name, value in self.start.items():
-            setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger}[self.type[name]]
-            setter([self.vr[name]], [value])
-        self.fmu.exitInitializationMode()
 
     def step(self, n: int = 1) -> np.ndarray:
         for _ in range(n):
@@ -143,7 +128,7 @@ class Run:
         return np.array(self.fmu.getReal(self.outputs))
 
     def free(self) -> None:
-        self.fmu.freeInstance()
+        self.fmu.freeInstance()        # as the hardening tests leave it: no fmi2Terminate
 
 
 def _status(call, *args) -> int:

@@ -8,7 +8,6 @@ import textwrap
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
 from fmu_controller.controller import MEASUREMENTS, ControllerSettings, PlateControllerCore
@@ -16,6 +15,7 @@ from verification.modal_sim import RiemannPlant, paper_initial_state
 from fmu_controller.projection import StationTransform
 from fmu_controller.riemann import RiemannModel
 from fmu_common import PlateParameters
+from fmu_instance import FmuInstance
 
 NS = 37
 # a cheap design so that cold kernel caches stay fast in CI
@@ -29,26 +29,15 @@ def ctrl(project_fmus):
     return path, md, extract(str(path))
 
 
-class Instance:
+class Instance(FmuInstance):
     """A PlateController instance through fmpy, with value references by family."""
 
     def __init__(self, ctrl, name: str, start: dict | None = None, callbacks=None):
         path, md, unzipped = ctrl
-        self.md = md
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.types = {v.name: v.type for v in md.modelVariables}
-        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier="PlateController",
-                               instanceName=name)
-        self.slave.instantiate(loggingOn=True, callbacks=callbacks)
-        self.slave.setupExperiment(startTime=0.0)
-        for k, v in (start or {}).items():
-            {"Real": self.slave.setReal, "Integer": self.slave.setInteger,
-             "Boolean": self.slave.setBoolean}[self.types[k]]([self.vr[k]], [v])
-        self.slave.enterInitializationMode()
-        self.slave.exitInitializationMode()
-        self.vin = [self.vr[f"{m}[{j + 1}]"] for m in MEASUREMENTS for j in range(NS)]
-        self.vout = [self.vr[f"U{c}[{j + 1}]"] for c in (1, 2, 3) for j in range(NS)]
-        self.t = 0.0
+        super().__init__(md, unzipped, name, start)
+        self.slave = self.fmu
+        self.vin = self.vrs(f"{m}[{j + 1}]" for m in MEASUREMENTS for j in range(NS))
+        self.vout = self.vrs(f"U{c}[{j + 1}]" for c in (1, 2, 3) for j in range(NS))
 
     def set(self, meas: np.ndarray) -> None:
         self.slave.setReal(self.vin, list(np.asarray(meas, float).ravel()))
@@ -56,13 +45,6 @@ class Instance:
     def loads(self) -> np.ndarray:
         return np.array(self.slave.getReal(self.vout)).reshape(3, NS)
 
-    def step(self, h: float = 1e-3) -> None:
-        self.slave.doStep(self.t, h)
-        self.t += h
-
-    def free(self) -> None:
-        self.slave.terminate()
-        self.slave.freeInstance()
 
 
 def _modal_measurements(steps: int, dt: float = 1e-3) -> list[np.ndarray]:
