@@ -1256,18 +1256,10 @@ class PlateModel:
             )
         return PlateState(state.t + dt, z)
 
-    def advance(
-        self,
-        state: PlateState,
-        dt: float,
-        n_steps: int,
-        U1: np.ndarray | None = None,
-        U2: np.ndarray | None = None,
-        U3: np.ndarray | None = None,
-    ) -> PlateState:
-        """``n_steps`` calls of :meth:`step` with constant inputs."""
+    def advance(self, state: PlateState, dt: float, n_steps: int, *loads: np.ndarray | None) -> PlateState:
+        """``n_steps`` calls of :meth:`step` with the constant inputs ``loads = (U1, U2, U3)``."""
         for _ in range(check_int("n_steps", n_steps, 0)):
-            state = self.step(state, dt, U1, U2, U3)
+            state = self.step(state, dt, *loads)
         return state
 
     # ------------------------------------------------------------------ outputs

@@ -66,6 +66,25 @@ class FmuInstance:
         self.fmu.doStep(self.t, dt)
         self.t += dt
 
+    def replays(self, run) -> tuple:
+        """``run()`` now, again from the FMU state saved before it, and again from that state's bytes.
+
+        Returns the three results; the saved states are freed.
+        """
+        saved, t = self.fmu.getFMUstate(), self.t
+        blob = self.fmu.serializeFMUstate(saved)
+        first = run()
+        self.fmu.setFMUstate(saved)
+        self.t = t
+        again = run()
+        restored = self.fmu.deSerializeFMUstate(blob)
+        self.fmu.setFMUstate(restored)
+        self.t = t
+        from_bytes = run()
+        self.fmu.freeFMUstate(saved)
+        self.fmu.freeFMUstate(restored)
+        return first, again, from_bytes
+
     def free(self) -> None:
         try:
             self.fmu.terminate()

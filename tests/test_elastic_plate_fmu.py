@@ -179,8 +179,6 @@ def test_fmu_state_rollback_replays_identically(md, unzipped):
     for i in range(10):
         plate.set_inputs(*loads(i))
         plate.step()
-    saved, t_saved = plate.fmu.getFMUstate(), plate.t
-    blob = plate.fmu.serializeFMUstate(saved)
 
     def run():
         outs = []
@@ -190,16 +188,7 @@ def test_fmu_state_rollback_replays_identically(md, unzipped):
             outs.append(plate.outputs())
         return np.array(outs)
 
-    first = run()
-    plate.fmu.setFMUstate(saved)
-    plate.t = t_saved
-    second = run()
-    restored = plate.fmu.deSerializeFMUstate(blob)
-    plate.fmu.setFMUstate(restored)
-    plate.t = t_saved
-    third = run()
-    plate.fmu.freeFMUstate(saved)
-    plate.fmu.freeFMUstate(restored)
+    first, second, third = plate.replays(run)
     plate.free()
     assert np.abs(first).max() > 0.0
     np.testing.assert_array_equal(second, first)

@@ -142,9 +142,6 @@ def test_state_rollback_is_exact(ctrl):
         for m in samples[1:10]:
             fmu.set(m)
             fmu.step()
-        state = fmu.slave.getFMUstate()
-        blob = fmu.slave.serializeFMUstate(state)
-        t_saved = fmu.t
 
         def run():
             out = []
@@ -154,15 +151,9 @@ def test_state_rollback_is_exact(ctrl):
                 out.append(fmu.loads())
             return np.array(out)
 
-        first = run()
-        fmu.slave.setFMUstate(state)
-        fmu.t = t_saved
-        again = run()
-        assert np.array_equal(first, again)
-        fmu.slave.setFMUstate(fmu.slave.deSerializeFMUstate(blob))
-        fmu.t = t_saved
-        assert np.array_equal(first, run())
-        fmu.slave.freeFMUstate(state)
+        first, again, from_bytes = fmu.replays(run)
+        assert np.abs(first).max() > 0.0
+        assert np.array_equal(first, again) and np.array_equal(first, from_bytes)
     finally:
         fmu.free()
 
