@@ -101,9 +101,9 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=3000)
     a = ap.parse_args(argv)
     if a.fmu is None:
-        import build_fmus
+        from fmu_build import build
 
-        a.fmu = build_fmus.build(quiet=True)["PlateController"]
+        a.fmu = build(quiet=True)["PlateController"]
     with tempfile.TemporaryDirectory() as cache:
         cold = init_time(a.fmu, Path(cache))
         warm = [init_time(a.fmu, Path(cache)) for _ in range(3)]

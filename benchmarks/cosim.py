@@ -5,7 +5,7 @@ communication step, run
 
 1. through ``ElasticPlate.fmu`` and ``PlateController.fmu`` with the fmpy master
    (:func:`cosim.master.run_cosimulation`), and
-2. with the same numerics in process (:func:`cosim.inprocess.run_inprocess`),
+2. with the same numerics in process (:func:`plate_studies.inprocess.run_inprocess`),
 
 alternating in the same run, ``--repeat`` times; both record the plant's energy
 every 1000 steps (a reconstruction of the whole field, milliseconds each). Times
@@ -38,7 +38,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from cosim.inprocess import run_inprocess  # noqa: E402
+from plate_studies.inprocess import run_inprocess  # noqa: E402
 from cosim.master import run_cosimulation  # noqa: E402
 from fmu_controller.controller import MEASUREMENTS, ControllerSettings  # noqa: E402
 
@@ -136,9 +136,9 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=3000, help="steps of each exchange measurement")
     ap.add_argument("--no-init", action="store_true", help="skip the cold initialization (a child process)")
     a = ap.parse_args(argv)
-    import build_fmus
+    from fmu_build import build
 
-    fmus = build_fmus.build(quiet=True)
+    fmus = build(quiet=True)
     res = {"stop": a.stop, "step": 1e-3, "observer_nx": a.observer_nx,
            **closed_loop_times(fmus, a.observer_nx, a.stop, a.repeat),
            **exchange_us(fmus, a.observer_nx, a.steps)}

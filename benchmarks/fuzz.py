@@ -36,7 +36,6 @@ import random
 import shutil
 import subprocess
 import sys
-import tempfile
 import time
 from collections import Counter
 from pathlib import Path
@@ -45,6 +44,8 @@ from typing import Any, Sequence
 REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
+
+from fmu_build import fmus_or_build  # noqa: E402
 
 #: Start values of every run (small grids, a cheap controller: the fuzz is about calls, not numbers).
 START = {"ElasticPlate": {"nx": 2, "ny_per_station": 1, "x_order": 2},
@@ -349,19 +350,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.child:
         child(args.child, seeds or [])
         return 0
-    tmp = None
-    if args.fmu_dir is None:
-        import build_fmus
-
-        tmp = Path(tempfile.mkdtemp(prefix="fuzz_fmus_"))
-        fmus = build_fmus.build(tmp, quiet=True)
-    else:
-        fmus = {n: args.fmu_dir / f"{n}.fmu" for n in ("ElasticPlate", "PlateController")}
-    try:
+    with fmus_or_build(args.fmu_dir, prefix="fuzz_fmus_") as fmus:
         report = fuzz(fmus, args.sequences, args.batch, seeds)
-    finally:
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
     text = json.dumps(report, indent=1, default=_json_safe)
     print(text)
     if args.json:

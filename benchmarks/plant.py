@@ -32,7 +32,6 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-sys.path.insert(0, str(REPO / "tests"))
 
 from fmu_common.parameters import PlateParameters  # noqa: E402
 from fmu_common.contract import EDGE_MEASUREMENTS  # noqa: E402
@@ -185,9 +184,9 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="plant_bench_") as tmp:
         fmu = args.fmu
         if fmu is None:
-            from conftest_plate import build_elastic_plate_fmu
+            from fmu_build import build_named
 
-            fmu = build_elastic_plate_fmu(tmp)
+            fmu = build_named("ElasticPlate", tmp)
         speed = fmu_benchmark(fmu, args.steps, args.energy_time)
     conv = convergence(args.orders)
     result = {"speed": speed, "convergence": conv}

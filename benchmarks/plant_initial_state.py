@@ -312,7 +312,7 @@ def damped_model(model: PlateModel, cutoff: float, sigma: float) -> PlateModel:
 def closed_loop(stop: float = 12.0) -> dict:
     """The collocated controller (delta = 1, l = 20) on the undamped plate, in process, from three states.
 
-    The same numerics and exchange order as the two FMUs (``cosim.inprocess``):
+    The same numerics and exchange order as the two FMUs (``plate_studies.inprocess``):
     plant step, both edges' measurements, controller step. Records E(t)/E(0) of
     Omega_a every 2 s and, at ``stop``, the share of Omega_a on the modes above
     the filter's cutoff, per block, and the largest single carriers among those

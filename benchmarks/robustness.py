@@ -1,6 +1,6 @@
 """Robustness of the output feedback to plants it does not model exactly (issue 11).
 
-Two sweeps, both on dask (``cosim.sweep``: a local cluster of ``--workers`` processes, or
+Two sweeps, both on dask (``plate_studies.sweep``: a local cluster of ``--workers`` processes, or
 ``--scheduler ADDRESS``):
 
 * ``spectra``: the spectral abscissa of one mode's continuous closed loop
@@ -12,8 +12,8 @@ Two sweeps, both on dask (``cosim.sweep``: a local cluster of ``--workers`` proc
   smooth state, the paper's initial state at delta = 1 (with and without ``ic_filter``),
   and delta = 1 with the Jacobi ordering, with the plate's ``nx = 16``, and with the
   design's theta and xi 10 % high and 10 % low. The energy rate is fitted on Omega_a over
-  [3.5 sqrt(eps), 8] s (``cosim.paper_scenario.FIT_END``); the designed energy rate is
-  ``2 min(delta, l_i lambda_i)`` (:func:`cosim.paper_scenario.designed_energy_rate`).
+  [3.5 sqrt(eps), 8] s (``plate_studies.paper_scenario.FIT_END``); the designed energy rate is
+  ``2 min(delta, l_i lambda_i)`` (:func:`plate_studies.paper_scenario.designed_energy_rate`).
 
 Usage::
 
@@ -35,8 +35,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from cosim.paper_scenario import FIT_END, designed_energy_rate  # noqa: E402
-from cosim.sweep import Case, CaseOptions, FmuBundle, local_client, map_parallel, run_sweep  # noqa: E402
+from plate_studies.paper_scenario import FIT_END, designed_energy_rate  # noqa: E402
+from plate_studies.sweep import Case, CaseOptions, FmuBundle, local_client, map_parallel, run_sweep  # noqa: E402
 from fmu_common.parameters import PlateParameters  # noqa: E402
 from verification.spectra import SpectrumCase, closed_loop_abscissa  # noqa: E402
 
@@ -62,7 +62,7 @@ def spectrum_row(case: SpectrumCase) -> dict:
 
 
 def plate_cases(quick: bool = False) -> list[Case]:
-    """The plate sweep: one :class:`cosim.sweep.Case` per row, its description in ``labels``."""
+    """The plate sweep: one :class:`plate_studies.sweep.Case` per row, its description in ``labels``."""
     def case(name, mode="collocated", delta=1.0, observer_nx=50, plate_nx=8, ordering="gauss-seidel",
              design_error=0.0, ic_smooth=True, ic_filter=False):
         ctrl = {"collocated": mode == "collocated", "observer_nx": observer_nx,
@@ -117,7 +117,7 @@ def main(argv=None) -> int:
                                 names=[f"{c.mode}-{c.n}-{c.delta}-{c.observer_nx}-{c.plant_nx}" for c in cases])
         out["spectra"] = sorted(rows, key=lambda r: (r["mode"], r["n"], r["delta"], r["observer_nx"], r["plant_nx"]))
     if a.only in (None, "plate"):
-        from build_fmus import build
+        from fmu_build import build
 
         bundle = FmuBundle.from_paths(build(REPO / "dist", quiet=True))
         with local_client(a.workers, a.scheduler) as client:

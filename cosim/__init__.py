@@ -1,8 +1,15 @@
-"""Running the plate FMUs: the co-simulation master and tools around it.
+"""The co-simulation master for two FMI 2.0 co-simulation FMUs, and tools around it.
 
-- :mod:`cosim.master`: :func:`~cosim.master.run_cosimulation`, the fixed-step master on
-  fmpy's ``FMU2Slave`` (also ``python -m cosim.master``);
+- :mod:`cosim.master`: :func:`~cosim.master.run_cosimulation` and
+  :class:`~cosim.master.CoSimulation`, the fixed-step master on fmpy's ``FMU2Slave``
+  (also ``python -m cosim.master``);
+- :mod:`cosim.results`: :class:`~cosim.results.CosimResult`, the recorded trajectories,
+  and the indexed-name helpers (``U1[1..37]``);
+- :mod:`cosim.ssp`: the plate and its controller as an SSP 1.0 package (``python -m cosim.ssp``);
 - :mod:`cosim.describe`: Markdown tables of an FMU's variables (``python -m cosim.describe``).
+
+The master knows nothing about plates; the plate's scenario, studies, sweeps and the
+in-process loop are in :mod:`plate_studies`.
 
 The master's names are importable from here too (``from cosim import run_cosimulation``);
 they are loaded on first use, so importing :mod:`cosim` stays cheap.

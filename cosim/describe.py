@@ -20,68 +20,14 @@ import re
 import sys
 from collections import OrderedDict
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Sequence
+
+from .results import collapse_names, index_label, split_indexed
 
 __all__ = ["collapse_names", "describe", "update_between_markers", "main"]
 
 BEGIN_MARK = "<!-- BEGIN GENERATED INTERFACES"
 END_MARK = "<!-- END GENERATED INTERFACES -->"
-
-_INDEXED = re.compile(r"^(?P<base>.+)\[(?P<idx>\d+(?:,\d+)*)\]$")
-
-
-def _split(name: str) -> tuple[str, tuple[int, ...]] | None:
-    m = _INDEXED.match(name)
-    if m is None:
-        return None
-    return m.group("base"), tuple(int(i) for i in m.group("idx").split(","))
-
-
-def _index_label(indices: Sequence[tuple[int, ...]]) -> str:
-    """``1..37`` per dimension when the indices fill a box, else an explicit list."""
-    ndim = len(indices[0])
-    ranges = []
-    for d in range(ndim):
-        values = sorted({ix[d] for ix in indices})
-        ranges.append((values[0], values[-1], len(values)))
-    box = 1
-    for lo, hi, n in ranges:
-        box *= n
-    if all(hi - lo + 1 == n for lo, hi, n in ranges) and box == len(set(indices)):
-        return ",".join(f"{lo}..{hi}" if hi > lo else f"{lo}" for lo, hi, _ in ranges)
-    return "{" + "; ".join(",".join(map(str, ix)) for ix in indices) + "}"
-
-
-def collapse_names(names: Iterable[str]) -> list[str]:
-    """Collapse indexed names into families, keeping first-appearance order.
-
-    Parameters
-    ----------
-    names : iterable of str
-        Variable names such as ``"U1[3]"`` or ``"energy"``.
-
-    Returns
-    -------
-    list of str
-        For example ``["U1[1..37]", "energy"]``.
-    """
-    groups: OrderedDict[tuple[str, int] | str, list[tuple[int, ...]]] = OrderedDict()
-    for name in names:
-        parts = _split(name)
-        if parts is None:
-            groups[name] = []
-        else:
-            groups.setdefault((parts[0], len(parts[1])), []).append(parts[1])
-    out = []
-    for key, indices in groups.items():
-        if isinstance(key, str):
-            out.append(key)
-        elif len(indices) == 1:
-            out.append(f"{key[0]}[{','.join(map(str, indices[0]))}]")
-        else:
-            out.append(f"{key[0]}[{_index_label(indices)}]")
-    return out
-
 
 def _fmt_start(values: list) -> str:
     present = [v for v in values if v is not None]
@@ -143,7 +89,7 @@ def describe(fmu: str | Path, collapse: bool = True) -> str:
     md = read_model_description(str(fmu))
     rows: OrderedDict[tuple, list] = OrderedDict()
     for v in md.modelVariables:
-        parts = _split(v.name) if collapse else None
+        parts = split_indexed(v.name) if collapse else None
         if parts is None:
             key: tuple = (v.name,)
         else:
@@ -171,7 +117,7 @@ def describe(fmu: str | Path, collapse: bool = True) -> str:
         if len(key) == 1:
             name = first.name
         else:
-            name = f"{key[0]}[{_index_label([_split(v.name)[1] for v in group])}]"
+            name = f"{key[0]}[{index_label([split_indexed(v.name)[1] for v in group])}]"
         descriptions = [v.description or "" for v in group]
         desc = descriptions[0]
         if len(set(descriptions)) > 1:

@@ -19,7 +19,7 @@ writes ``OUT.ssp``, a zip with
 - ``resources/ElasticPlate.fmu`` and ``resources/PlateController.fmu``.
 
 The FMUs are taken from ``--fmu-dir`` when both are there, else built into it with
-:func:`build_fmus.build` (default folder: ``dist/``, built or brought up to date).
+:func:`fmu_build.build` (default folder: ``dist/``, built or brought up to date).
 
 The parameter set (:func:`paper_parameter_set`) holds every parameter of both
 FMUs: the paper's simulation set (docs/model.md, section 2.1: eps = 3, mu1 = 1.8, mu2 = 0.2,
@@ -490,12 +490,12 @@ def simulate_with_fmpy(ssp: str | Path, stop: float | None = None,
 
 # =========================================================================== command line
 def _fmus(fmu_dir: Path | None) -> tuple[Path, Path]:
-    import build_fmus
+    import fmu_build
 
-    folder = Path(fmu_dir) if fmu_dir is not None else build_fmus.DEFAULT_OUT
+    folder = Path(fmu_dir) if fmu_dir is not None else fmu_build.DEFAULT_OUT
     paths = (folder / f"{PLANT}.fmu", folder / f"{CONTROLLER}.fmu")
     if fmu_dir is None or not all(p.is_file() for p in paths):
-        built = build_fmus.build(folder, quiet=True)
+        built = fmu_build.build(folder, quiet=True)
         paths = (Path(built[PLANT]), Path(built[CONTROLLER]))
     return paths
 

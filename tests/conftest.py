@@ -1,7 +1,7 @@
 """Shared pytest fixtures.
 
 ``project_fmus``: the project's two FMUs (``ElasticPlate``, ``PlateController``),
-built once per test session from the working tree by :func:`build_fmus.build` (the
+built once per test session from the working tree by :func:`fmu_build.build` (the
 same path as ``python build_fmus.py``) into a temporary folder, with the default
 options (Ns = 37, 5 field rows). Tests that need the real FMUs should use it
 rather than build their own copies.
@@ -21,7 +21,7 @@ if str(REPO) not in sys.path:
 @pytest.fixture(scope="session")
 def project_fmus(tmp_path_factory) -> dict[str, Path]:
     """``{"ElasticPlate": path, "PlateController": path}``, built once per session."""
-    import build_fmus
+    from fmu_build import builder as build_fmus
 
     built = build_fmus.build(tmp_path_factory.mktemp("project_fmus"), quiet=True)
     missing = {"ElasticPlate", "PlateController"} - set(built)

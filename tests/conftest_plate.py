@@ -1,8 +1,8 @@
-"""Build the ElasticPlate FMU for the plant's tests and benchmark.
+"""Build the ElasticPlate FMU for the plant's tests.
 
 Not a pytest ``conftest.py`` (it is imported explicitly), so that it does not
 interfere with the shared test configuration. The FMU is built by the project's
-``build_fmus.build_fmu``, the same path as ``python build_fmus.py`` (staged slave,
+``fmu_build.build_named``, the same path as ``python build_fmus.py`` (staged slave,
 ``build_config.json``, identical copies of ``fmu_plate`` and ``fmu_controller``,
 patched ``InitialUnknowns``, validated with fmpy).
 """
@@ -15,8 +15,6 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-SLAVE = REPO / "fmu_plate" / "elastic_plate_fmu.py"
-
 
 def build_elastic_plate_fmu(out_dir: str | Path, stations: int = 37, field_rows: int = 5) -> Path:
     """Build ``out_dir/ElasticPlate.fmu`` from the working tree and return its path.
@@ -28,8 +26,6 @@ def build_elastic_plate_fmu(out_dir: str | Path, stations: int = 37, field_rows:
     stations, field_rows : int
         ``Ns`` and ``Nxf`` written to ``build_config.json`` beside the slave.
     """
-    from build_fmus import build_fmu
+    from fmu_build import build_named
 
-    path, _ = build_fmu(SLAVE, out_dir, name="ElasticPlate", stations=stations, field_rows=field_rows,
-                        force=True, quiet=True)
-    return path
+    return build_named("ElasticPlate", out_dir, stations=stations, field_rows=field_rows)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from verification.decay import fit_decay_rate
-from cosim.paper_scenario import run_loop, run_paper_scenario
+from plate_studies.paper_scenario import run_loop, run_paper_scenario
 
 T_FIT = 3.5 * math.sqrt(3.0)
 GAINS = dict(delta=(2.0, 2.0, 2.0), l=(20.0, 20.0, 20.0))

@@ -21,10 +21,7 @@ so that its initialization is cheap.
 from __future__ import annotations
 
 import gc
-import importlib.util
 import shutil
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,12 +29,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from cosim.master import CoSimulation
-
-REPO = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("endurance_bench", REPO / "benchmarks" / "endurance.py")
-bench = importlib.util.module_from_spec(_spec)
-sys.modules[_spec.name] = bench
-_spec.loader.exec_module(bench)
+from plate_studies import endurance as bench
 
 COARSE_PLANT = {"nx": 4, "ny_per_station": 1}
 MAX_GROWTH_MB = 20.0
@@ -77,7 +69,7 @@ def test_freed_instance_is_released_without_cyclic_gc(name, project_fmus):
         s.instantiate()
         s.setupExperiment(startTime=0.0)
         if name == "ElasticPlate":
-            bench.set_start_values(s, bench._typed(md, COARSE_PLANT))
+            bench.set_start_values(s, bench.typed_values(md, COARSE_PLANT))
         s.enterInitializationMode()
         s.exitInitializationMode()
         s.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
@@ -131,7 +123,7 @@ def test_state_restore_and_deserialize_reproduce_bit_for_bit(project_fmus):
 # ----------------------------------------------------------------------------- reset
 def _initialize_and_step(s: FMU2Slave, md, start_values: dict, inputs: dict, steps: int = 100) -> np.ndarray:
     s.setupExperiment(startTime=0.0)
-    bench.set_start_values(s, bench._typed(md, start_values))
+    bench.set_start_values(s, bench.typed_values(md, start_values))
     s.enterInitializationMode()
     s.exitInitializationMode()
     by_name = {v.name: v.valueReference for v in md.modelVariables}

@@ -319,7 +319,7 @@ def test_build_without_a_c_compiler_keeps_pythonfmus_binary_and_says_so(tmp_path
     import json
     import zipfile
 
-    import build_fmus
+    from fmu_build import builder as build_fmus
     from fmpy.validation import validate_fmu
 
     script = tmp_path / "tiny_plant_nocc.py"

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import build_fmus
+from fmu_build import builder as build_fmus
 from cosim.describe import collapse_names, describe, update_between_markers
 from cosim.master import CoSimulation, CosimError, CosimResult, run_cosimulation
 

@@ -29,7 +29,7 @@ def test_quick_start_has_two_commands_and_ci_runs_the_second():
 def test_quick_start_main_job_runs(tmp_path):
     """The first command's job, shortened (the install is the test environment's own)."""
     job = _quick_start()[0].split(" && ", 1)[1].split()
-    assert job[:3] == ["python", "-m", "cosim.paper_scenario"]
+    assert job[:3] == ["python", "-m", "plate_studies.paper_scenario"]
     proc = subprocess.run([sys.executable, *job[1:], "--stop", "0.2", "--out", str(tmp_path / "paper"),
                            "--fmu-dir", str(tmp_path / "dist")], cwd=REPO, capture_output=True, text=True,
                           timeout=900)

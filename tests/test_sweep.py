@@ -1,4 +1,4 @@
-"""Tests of the dask sweep engine (cosim.sweep).
+"""Tests of the dask sweep engine (plate_studies.sweep).
 
 The fast test runs three short cases (0.5 s, a coarse plate and a one-mode
 controller so that it stays well under a minute) on a local cluster of two worker
@@ -14,9 +14,9 @@ import os
 import numpy as np
 import pytest
 
-import build_fmus
+from fmu_build import builder as build_fmus
 from cosim.master import run_cosimulation
-from cosim.sweep import (Case, CaseOptions, FmuBundle, _modal_amplitudes, case_metrics, read_csv,
+from plate_studies.sweep import (Case, CaseOptions, FmuBundle, _modal_amplitudes, case_metrics, read_csv,
                          run_case, run_perturbed, run_sweep, write_csv)
 
 #: A coarse plate and a one-mode controller: cheap to set up and to step.

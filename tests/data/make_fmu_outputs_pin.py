@@ -13,7 +13,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[2]
 sys.path[:0] = [str(REPO), str(REPO / "tests")]
 
-import build_fmus  # noqa: E402
+from fmu_build import builder as build_fmus  # noqa: E402
 from test_pinned_outputs import PIN, SCENARIOS, pinned_run  # noqa: E402
 
 with tempfile.TemporaryDirectory() as tmp:

@@ -1,6 +1,6 @@
 """The paper's closed loop through both FMUs, with its figures.
 
-``python -m cosim.paper_scenario`` builds ``dist/ElasticPlate.fmu`` and
+``python -m plate_studies.paper_scenario`` builds ``dist/ElasticPlate.fmu`` and
 ``dist/PlateController.fmu`` (if they are not up to date) and runs four loops on the
 paper's undamped plate from the paper's initial state:
 
@@ -32,10 +32,11 @@ from fmu_common import PlateParameters
 
 from . import figures
 from verification.decay import DecayFit, fit_decay_rate
-from .master import CosimResult, run_cosimulation
+from cosim.master import CosimResult, run_cosimulation
 
 __all__ = ["ScenarioResult", "designed_energy_rate", "run_loop", "run_paper_scenario", "main"]
 
+#: The repository root (this module is ``plate_studies/paper_scenario.py``).
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -152,7 +153,7 @@ def run_paper_scenario(
     progress : bool, optional
         Progress bar; default: when stderr is a terminal.
     """
-    from build_fmus import build  # top-level module of this repository
+    from fmu_build import build
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from verification.decay import DecayFit  # noqa: E402
-from .master import CosimResult  # noqa: E402
+from cosim.results import CosimResult  # noqa: E402
 
 __all__ = ["FIELD_LABELS", "field_snapshots", "edge_map", "observer_errors", "controls", "energy"]
 

@@ -1,6 +1,6 @@
 """Parameter studies of the plate and the controller FMUs, run on the dask sweep engine.
 
-``python -m cosim.studies decay|flutter|robustness|truncation [--scheduler ADDRESS]
+``python -m plate_studies.studies decay|flutter|robustness|truncation [--scheduler ADDRESS]
 [--workers 2] [--quick] [--out docs/studies] [--fmu-dir dist]``
 
 Each study writes ``<out>/<study>.csv`` (one row per case or per point), PNG plots
@@ -9,7 +9,7 @@ the headline numbers). ``docs/studies/README.md`` explains the tables.
 
 1. **decay** -- the paper's claim that the decay rate "can be arbitrarily assigned":
    ``delta1 = delta2 = delta3`` in {0.5, 1, 2, 4, 8}, observer gains ``l`` in {5, 20};
-   measured energy decay rate against :func:`cosim.paper_scenario.designed_energy_rate`
+   measured energy decay rate against :func:`plate_studies.paper_scenario.designed_energy_rate`
    ``2 min(delta, l/sqrt(eps), l/sqrt(mu1), l/sqrt(mu2))``, and the peak loads.
 2. **flutter** -- the flow speed ``U`` of Table 2 scaled, ``theta ~ U``, ``xi ~ U^2``
    (:class:`fmu_common.parameters.PhysicalPlate`): open-loop growth rate per mode
@@ -27,7 +27,7 @@ the headline numbers). ``docs/studies/README.md`` explains the tables.
    :class:`fmu_controller.controller.PlateControllerCore`, stepped exactly like the
    master does) adds cases whose initial state has modes up to n = 8.
 
-Everything that touches dask goes through :mod:`cosim.sweep`.
+Everything that touches dask goes through :mod:`plate_studies.sweep`.
 """
 from __future__ import annotations
 
@@ -556,12 +556,12 @@ def run_inprocess(case: Case, ic_modes: Sequence[int] | str) -> dict:
     loads to the plant; at t = 0 ``core.start``. Plant and controller settings are
     the case's start values with the FMUs' defaults (plate grid, ``dt_max`` 1 ms,
     ``observer_nx`` 50, ``kernel_dx`` 0.01). Returns the metrics row of
-    :func:`cosim.sweep.case_metrics` (a worker task; never raises).
+    :func:`plate_studies.sweep.case_metrics` (a worker task; never raises).
     """
     from fmu_controller.controller import ControllerSettings, PlateControllerCore
     from fmu_plate.plate2d import PlateGrid, PlateModel
 
-    from .master import CosimResult
+    from cosim.results import CosimResult
 
     t0 = time.perf_counter()
     ic_label = ic_modes if isinstance(ic_modes, str) else " ".join(str(n) for n in ic_modes)
@@ -701,7 +701,7 @@ STUDIES: dict[str, Callable[..., dict]] = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m cosim.studies", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m plate_studies.studies", description=__doc__.splitlines()[0])
     ap.add_argument("study", choices=sorted(STUDIES))
     ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="address of an existing dask scheduler (default: a local cluster)")
@@ -718,9 +718,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(a.out) / "quick" if a.quick else Path(a.out)  # a quick run never overwrites the full tables
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    import build_fmus  # top-level module of this repository
+    from fmu_build import build
 
-    fmus = FmuBundle.from_paths(build_fmus.build(a.fmu_dir))
+    fmus = FmuBundle.from_paths(build(a.fmu_dir))
     with local_client(a.workers, a.scheduler) as client:
         info = client.scheduler_info()
         n_workers = len(info.get("workers", {}))

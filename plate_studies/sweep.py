@@ -28,7 +28,7 @@ and returns a flat metrics dict (:func:`case_metrics`), never the trajectories:
 plus the case's ``name``, its ``labels`` and its start values (``plant.NAME``,
 ``controller.NAME``), so that a row describes itself.
 
-FMUs are built once, up front (:func:`build_fmus.build`), and handed over as an
+FMUs are built once, up front (:func:`fmu_build.build`), and handed over as an
 :class:`FmuBundle` (paths, SHA-256 and the bytes): a worker uses the path when it
 holds the same file (a local cluster) and otherwise writes the bytes to its own
 temporary folder once (a remote cluster without a shared file system). Every worker
@@ -51,9 +51,9 @@ the master's Gauss-Seidel order) and changes the exchanged values:
 
 With neither, the case runs through :func:`cosim.master.run_cosimulation`.
 
-Command-line use is through :mod:`cosim.studies`; programmatic use::
+Command-line use is through :mod:`plate_studies.studies`; programmatic use::
 
-    fmus = FmuBundle.from_paths(build_fmus.build("dist"))
+    fmus = FmuBundle.from_paths(fmu_build.build("dist"))
     cases = [Case(f"delta={d}", controller={"delta1": d, "delta2": d, "delta3": d}, stop=12.0)
              for d in (1, 2, 4)]
     rows = run_sweep(cases, fmus)                # LocalCluster(n_workers=2) by default
@@ -81,7 +81,7 @@ import numpy as np
 
 from verification.decay import fit_decay_rate
 from fmu_common.contract import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS
-from .master import CosimError, CosimResult, CoSimulation, run_cosimulation
+from cosim.master import CosimError, CosimResult, CoSimulation, run_cosimulation
 
 __all__ = [
     "CaseOptions",
@@ -327,7 +327,7 @@ class FmuBundle:
 
     @classmethod
     def from_paths(cls, fmus: Mapping[str, str | Path], ship_bytes: bool = True) -> "FmuBundle":
-        """From ``{"ElasticPlate": path, "PlateController": path}`` (what ``build_fmus.build`` returns)."""
+        """From ``{"ElasticPlate": path, "PlateController": path}`` (what ``fmu_build.build`` returns)."""
         missing = [n for n in (PLANT, CONTROLLER) if n not in fmus]
         if missing:
             raise ValueError(f"FMU paths for {missing} are missing (got {sorted(fmus)})")
@@ -335,7 +335,7 @@ class FmuBundle:
         for name in (PLANT, CONTROLLER):
             p = Path(fmus[name]).resolve()
             if not p.is_file():
-                raise FileNotFoundError(f"{name} FMU {p} does not exist; build it with build_fmus.build()")
+                raise FileNotFoundError(f"{name} FMU {p} does not exist; build it with fmu_build.build()")
             files.append((name, str(p), _sha256(p), p.read_bytes() if ship_bytes else b""))
         return cls(tuple(files))
 
@@ -706,7 +706,7 @@ def run_sweep(cases: Sequence[Case], fmus: FmuBundle | Mapping[str, str | Path],
     cases : sequence of Case
         Names must be unique.
     fmus : FmuBundle or mapping
-        The built FMUs (``build_fmus.build`` output or an :class:`FmuBundle`).
+        The built FMUs (``fmu_build.build`` output or an :class:`FmuBundle`).
     client : distributed.Client, optional
         Use this client (and its cluster).
     scheduler : str, optional
