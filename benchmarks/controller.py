@@ -1,4 +1,4 @@
-"""Benchmark of the PlateController FMU (issue 5).
+"""Benchmark of the PlateController FMU.
 
 Prints (or ``--json``) for N = 3, Ns = 37 and a 1 ms step:
 

@@ -8,7 +8,7 @@ communication step, run
 2. with the same numerics in process (:func:`plate_studies.inprocess.run_inprocess`),
 
 alternating in the same run, ``--repeat`` times; both record the plant's energy
-every 1000 steps (a reconstruction of the whole field, milliseconds each). Times
+every 1000 steps (a reconstruction of the whole field). Times
 are the stepping loops' (initialization apart) and medians. Then, from fmpy with the master's preallocated
 buffers, the exchange cost of each FMU per step (median over ``--steps``):
 

@@ -1,4 +1,4 @@
-"""Endurance and interoperability benchmark of the two FMUs (issue 8).
+"""Endurance and interoperability benchmark of the two FMUs.
 
 Sections (``--only`` picks some; default all):
 

@@ -1,4 +1,4 @@
-"""Call-sequence fuzzing of the two FMUs through fmpy (issue 12).
+"""Call-sequence fuzzing of the two FMUs through fmpy.
 
 Each sequence is a random list of FMI 2.0 calls on one fresh instance: the
 initialization calls in random order (or missing or repeated), doStep with random

@@ -1,4 +1,4 @@
-"""Benchmark of the ElasticPlate plant (issue 4): speed, grid convergence, open-loop energy.
+"""Benchmark of the ElasticPlate plant: speed, grid convergence, open-loop energy.
 
 Prints, for the default grid and a 1 ms communication step:
 

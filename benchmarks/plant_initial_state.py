@@ -1,4 +1,4 @@
-"""The paper's initial state on the plate grid: unresolved energy and remedies (issue 11, item 1b).
+"""The paper's initial state on the plate grid: unresolved energy and remedies (docs/plate_initial_state.md).
 
 Prints the measurements of ``docs/plate_initial_state.md``:
 
@@ -312,13 +312,14 @@ def damped_model(model: PlateModel, cutoff: float, sigma: float) -> PlateModel:
 def closed_loop(stop: float = 12.0) -> dict:
     """The collocated controller (delta = 1, l = 20) on the undamped plate, in process, from three states.
 
-    The same numerics and exchange order as the two FMUs (``plate_studies.inprocess``):
+    The same numerics and exchange order as the two FMUs (:func:`plate_studies.inprocess.run_inprocess`):
     plant step, both edges' measurements, controller step. Records E(t)/E(0) of
     Omega_a every 2 s and, at ``stop``, the share of Omega_a on the modes above
     the filter's cutoff, per block, and the largest single carriers among those
     modes (the modes are not orthogonal in Omega_a, so single shares do not add up).
     """
-    from fmu_controller.controller import ControllerSettings, PlateControllerCore
+    from fmu_controller.controller import ControllerSettings
+    from plate_studies.inprocess import run_inprocess
 
     settings = ControllerSettings(delta=(1.0, 1.0, 1.0), l=(20.0, 20.0, 20.0))
     plain = PlateModel(PAPER, PlateGrid(stations=settings.stations), dt_max=DT)
@@ -329,16 +330,10 @@ def closed_loop(stop: float = 12.0) -> dict:
                              ("smooth", plain, {"smooth": True}),
                              (f"paper, damp {IC_FILTER_CUTOFF} 10/s", damped, {}),
                              (f"smooth, damp {IC_FILTER_CUTOFF} 10/s", damped, {"smooth": True})):
-        core = PlateControllerCore(settings, dt=DT)
-        state = plant.initial_state(**kw)
-        e0 = plant.energy(state)
-        u = core.start(np.vstack(plant.edge_output_arrays(state)))
-        ratios = {}
-        for k in range(1, int(round(stop / DT)) + 1):
-            state = plant.step(state, DT, u[0], u[1], u[2])
-            u = core.step(np.vstack(plant.edge_output_arrays(state)))
-            if k % 2000 == 0:
-                ratios[f"{k * DT:g}"] = plant.energy(state) / e0
+        run = run_inprocess(settings=settings, stop=stop, step=DT, record_every=2000, plant=plant,
+                            state=plant.initial_state(**kw))
+        ratios = {f"{t:g}": e / run.energy[0] for t, e in zip(run.time[1:], run.energy[1:])}
+        state = run.state
         e_end = plant.energy(state)
         blocks = {int(k): plant.energy(PlateState(0.0, np.where(np.arange(len(plant.blocks))[:, None] == b,
                                                                   state.z, 0.0))) / e_end

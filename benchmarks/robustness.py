@@ -1,4 +1,4 @@
-"""Robustness of the output feedback to plants it does not model exactly (issue 11).
+"""Robustness of the output feedback to plants it does not model exactly (docs/robustness_remedies.md).
 
 Two sweeps, both on dask (``plate_studies.sweep``: a local cluster of ``--workers`` processes, or
 ``--scheduler ADDRESS``):
@@ -19,7 +19,7 @@ Usage::
 
     python benchmarks/robustness.py [--json] [--only spectra|plate] [--quick] [--workers 2]
 
-``--json`` prints one object ``{"spectra": [...], "plate": [...]}`` (rows as in issue 11);
+``--json`` prints one object ``{"spectra": [...], "plate": [...]}`` (the rows of ``docs/robustness.json``);
 without it, two tables. ``--quick`` keeps n = 1 and observer_nx = 50 in the spectra and
 the first three plate rows.
 """
@@ -89,7 +89,7 @@ def plate_cases(quick: bool = False) -> list[Case]:
 
 
 def plate_row(row: dict) -> dict:
-    """The issue's columns of one plate metrics row."""
+    """The reported columns of one plate metrics row (``docs/robustness.json``)."""
     keys = ("mode", "delta", "observer_nx", "plate_nx", "ordering", "design_error", "ic_smooth")
     out = {k: row.get(k) for k in keys}
     out.update(ic_filter=row.get("ic_filter"), E10_over_E0=row.get("energy_ratio"),

@@ -24,6 +24,14 @@ Only Real, Integer and Boolean variables are exchanged; values of one type go in
 one vectorized get and one set call per FMU and step, with value-reference arrays
 prepared once. Results record Real variables (default: all Real outputs).
 
+An *exchange hook* (``exchange_hook=``) sees the Real values on their way from one
+FMU to the other and may change them in place: measurement noise, saturation, a
+delay. It is called as ``hook(direction, t, values)`` at every exchange, the one at
+``t_0`` included, with ``direction`` :data:`TO_CONTROLLER` or :data:`TO_PLANT`, ``t``
+the communication point and ``values`` a float array in the order of
+:meth:`CoSimulation.exchanged_names`. What is recorded are the outputs as the FMUs
+produced them, before the hook.
+
 Command line::
 
     python -m cosim.master PLANT.fmu CONTROLLER.fmu --stop 10 --step 0.001 \\
@@ -55,6 +63,9 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from .results import CosimResult, collapse_names
 
 __all__ = [
+    "TO_CONTROLLER",
+    "TO_PLANT",
+    "ExchangeHook",
     "CosimError",
     "CosimResult",
     "CosimState",
@@ -64,8 +75,21 @@ __all__ = [
 ]
 
 _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
-_ORDERINGS = ("gauss-seidel", "jacobi")
 _TYPES = ("Real", "Integer", "Boolean")
+#: Directions of the exchange hook: the plant's outputs to the controller, and back.
+TO_CONTROLLER = "plant->controller"
+TO_PLANT = "controller->plant"
+#: ``hook(direction, t, values)``: may change ``values`` (the Real values in transit) in place.
+ExchangeHook = Callable[[str, float, np.ndarray], None]
+#: One communication step, per ordering: the master's operations in the order it calls them
+#: (see :meth:`CoSimulation._operations`).
+_ORDER = {
+    "gauss-seidel": ("plant step", "plant outputs", "to controller", "controller step", "controller outputs",
+                     "to plant"),
+    "jacobi": ("plant step", "controller step", "plant outputs", "controller outputs", "to controller",
+               "to plant"),
+}
+_ORDERINGS = tuple(_ORDER)
 
 
 # =========================================================================== errors
@@ -293,7 +317,12 @@ class CoSimulation:
     ordering : {"gauss-seidel", "jacobi"}
         Step ordering, see the module documentation.
     progress : bool or None
-        Show a text progress bar on stderr; None: only when stderr is a terminal.
+        Show a progress bar (tqdm) on stderr; None: only when stderr is a terminal.
+    exchange_hook : callable, optional
+        ``hook(direction, t, values)``, called at every exchange with the Real
+        values about to be set as the receiving FMU's inputs (module documentation);
+        it may also be assigned to the attribute of that name before :meth:`open`.
+        Its time counts as exchange time of the receiving FMU.
     """
 
     def __init__(
@@ -309,6 +338,7 @@ class CoSimulation:
         record_every: int = 1,
         ordering: str = "gauss-seidel",
         progress: bool | None = None,
+        exchange_hook: ExchangeHook | None = None,
     ) -> None:
         if ordering not in _ORDERINGS:
             raise ValueError(f"ordering = {ordering!r}: use one of {', '.join(_ORDERINGS)}")
@@ -325,6 +355,7 @@ class CoSimulation:
         self.record_every = int(record_every)
         self.ordering = ordering
         self.progress = sys.stderr.isatty() if progress is None else bool(progress)
+        self.exchange_hook = exchange_hook
 
         self.plant = _Fmu("plant", plant_fmu)
         self.controller = _Fmu("controller", controller_fmu)
@@ -493,14 +524,18 @@ class CoSimulation:
                 names_k = self._links[f.label][kind]
                 g[kind] = ((ctypes.c_uint * len(names_k))(*[f.vr(n) for n in names_k]),
                            (ctype * len(names_k))(), len(names_k))
-        # destination value references (inputs), in the source's connection order
+        # destination value references (inputs), in the source's connection order, and the
+        # Real values in transit when an exchange hook changes them
         self._set: dict[str, dict] = {}
+        self._transit: dict[str, tuple[Any, np.ndarray]] = {}
         for f in self._fmus:
             src = self._other[f.label]
             self._set[f.label] = {
                 kind: (ctypes.c_uint * len(names_k))(*[f.vr(n) for n in names_k])
                 for kind, names_k in self._links[src.label].items()
             }
+            buf = (ctypes.c_double * len(self._links[src.label]["Real"]))()
+            self._transit[f.label] = (buf, np.ctypeslib.as_array(buf) if len(buf) else np.zeros(0))
         n_rec = len(self._recorded_steps(self.n_steps))
         self._times = np.empty(n_rec)
         self._values = np.full((n_rec, len(names)), np.nan)
@@ -508,6 +543,13 @@ class CoSimulation:
 
     def _fmu(self, label: str) -> _Fmu:
         return self.plant if label == "plant" else self.controller
+
+    def exchanged_names(self, direction: str) -> list[str]:
+        """The Real variables exchanged in ``direction`` (:data:`TO_CONTROLLER` or
+        :data:`TO_PLANT`), in the order of the exchange hook's ``values``."""
+        if direction not in (TO_CONTROLLER, TO_PLANT):
+            raise ValueError(f"direction = {direction!r}: use {TO_CONTROLLER!r} or {TO_PLANT!r}")
+        return list(self._links["plant" if direction == TO_CONTROLLER else "controller"]["Real"])
 
     def _recorded_steps(self, k: int) -> range | list[int]:
         steps = list(range(0, k + 1, self.record_every))
@@ -534,15 +576,25 @@ class CoSimulation:
 
         return pull
 
-    def _pusher(self, f: _Fmu) -> Callable[[], None]:
-        """A function ``push()`` that sets the FMU's inputs from the other FMU's buffers."""
+    def _pusher(self, f: _Fmu, hook: bool = True) -> Callable[[float], None]:
+        """A function ``push(t)`` that sets the FMU's inputs from the other FMU's buffers.
+
+        With an exchange hook (and ``hook``), the Real values go through it first, at
+        the communication point ``t``; with ``hook=False`` the values it produced last
+        are set again (:meth:`set_state`).
+        """
         src, dst, slave = self._get[self._other[f.label].label], self._set[f.label], f.slave
         comp, set_real, vr, buf, n = slave.component, _raw(slave, "fmi2SetReal"), dst["Real"], src["buf"], \
             src["n_conn"]
         others = [(_raw(slave, name), dst[kind], src[kind][1], src[kind][2])
                   for kind, name in (("Integer", "fmi2SetInteger"), ("Boolean", "fmi2SetBoolean")) if src[kind][2]]
+        through = self._through_hook(f) if hook else None
+        if self.exchange_hook is not None:
+            buf = self._transit[f.label][0]
 
-        def push() -> None:
+        def push(t: float) -> None:
+            if through is not None:
+                through(t)
             if n:
                 set_real(comp, vr, n, buf)
             for setter, vr_k, buf_k, m in others:
@@ -550,11 +602,31 @@ class CoSimulation:
 
         return push
 
+    def _through_hook(self, f: _Fmu) -> Callable[[float], None] | None:
+        """``through(t)``: the other FMU's connected Real outputs, copied to the transit buffer
+        of ``f`` and passed through the exchange hook; None without a hook."""
+        hook = self.exchange_hook
+        if hook is None:
+            return None
+        src = self._get[self._other[f.label].label]
+        outputs, transit = src["np"][:src["n_conn"]], self._transit[f.label][1]
+        direction = TO_PLANT if f is self.plant else TO_CONTROLLER
+
+        def through(t: float) -> None:
+            transit[:] = outputs
+            try:
+                hook(direction, t, transit)
+            except Exception as exc:  # noqa: BLE001 - name the hook, not an FMU
+                raise CosimError(f"the exchange hook failed at t = {t:.9g} s ({direction}): "
+                                 f"{type(exc).__name__}: {exc}", time=t, function="exchange hook") from exc
+
+        return through
+
     def _pull(self, f: _Fmu, full: bool) -> None:
         self._puller(f)(full)
 
-    def _push(self, f: _Fmu) -> None:
-        self._pusher(f)()
+    def _push(self, f: _Fmu, t: float, hook: bool = True) -> None:
+        self._pusher(f, hook)(t)
 
     def _store(self, k: int) -> None:
         r = self._rows
@@ -598,11 +670,11 @@ class CoSimulation:
             current, function = self.plant, "fmi2GetReal"
             self._pull(self.plant, True)
             current, function = self.controller, "fmi2SetReal"
-            self._push(self.controller)
+            self._push(self.controller, self.start)
             function = "fmi2GetReal"
             self._pull(self.controller, True)
             current, function = self.plant, "fmi2SetReal"
-            self._push(self.plant)
+            self._push(self.plant, self.start)
         except CosimError:
             self.close()
             raise
@@ -654,92 +726,104 @@ class CoSimulation:
         k_end = self.n_steps if until is None else round((until - self.start) / self.step_size)
         if not 0 <= k_end <= self.n_steps:
             raise ValueError(f"until = {until!r} is outside [{self.start}, {self.stop}]")
-        plant, ctrl = self.plant, self.controller
-        p_step, c_step = _raw(plant.slave, "fmi2DoStep"), _raw(ctrl.slave, "fmi2DoStep")
-        pc, cc = plant.slave.component, ctrl.slave.component
-        p_pull, c_pull = self._puller(plant), self._puller(ctrl)
-        p_push, c_push = self._pusher(plant), self._pusher(ctrl)
-        store = self._store
-        h, t0 = self.step_size, self.start
+        acc = [0.0, 0.0, 0.0, 0.0]  # time in doStep (plant, controller) and in get/set (plant, controller)
+        step = self._stepper(acc)
+        store, h, t0 = self._store, self.step_size, self.start
         every, n_total = self.record_every, self.n_steps
-        gauss_seidel = self.ordering == "gauss-seidel"
-        clock = _time.perf_counter
-        bar = _Progress(t0 + self._k * h, t0 + k_end * h) if self.progress else None
+        bar = self._progress_bar(k_end)
         k = self._k
-        current, function, t = plant, "fmi2DoStep", t0 + k * h
-        wall0 = clock()
-        tp = tc = xp = xc = 0.0  # time in doStep and in get/set, per FMU
+        wall0 = _time.perf_counter()
         try:
             while k < k_end:
-                t = t0 + k * h
                 full = (k + 1) % every == 0 or k + 1 == n_total
-                current, function = plant, "fmi2DoStep"
-                if gauss_seidel:
-                    a = clock()
-                    p_step(pc, t, h, 1)
-                    b = clock()
-                    function = "fmi2GetReal"
-                    p_pull(full)
-                    c = clock()
-                    current, function = ctrl, "fmi2SetReal"
-                    c_push()
-                    d = clock()
-                    function = "fmi2DoStep"
-                    c_step(cc, t, h, 1)
-                    e = clock()
-                    function = "fmi2GetReal"
-                    c_pull(full)
-                    f = clock()
-                    current, function = plant, "fmi2SetReal"
-                    p_push()
-                    g = clock()
-                    tp += b - a
-                    tc += e - d
-                    xp += (c - b) + (g - f)
-                    xc += (d - c) + (f - e)
-                else:
-                    a = clock()
-                    p_step(pc, t, h, 1)
-                    b = clock()
-                    current = ctrl
-                    c_step(cc, t, h, 1)
-                    c = clock()
-                    current, function = plant, "fmi2GetReal"
-                    p_pull(full)
-                    d = clock()
-                    current = ctrl
-                    c_pull(full)
-                    e = clock()
-                    function = "fmi2SetReal"
-                    c_push()
-                    f = clock()
-                    current = plant
-                    p_push()
-                    g = clock()
-                    tp += b - a
-                    tc += c - b
-                    xp += (d - c) + (g - f)
-                    xc += (e - d) + (f - e)
+                step(t0 + k * h, full)
                 k += 1
                 self._k = k
                 if full:
                     store(k)
                 if bar is not None:
-                    bar.update(t0 + k * h)
-        except Exception as exc:  # noqa: BLE001
-            if isinstance(exc, CosimError):
-                raise
-            if function == "fmi2DoStep":
-                raise current.error(function, t, exc, step=h) from None
-            raise current.error(function, t + h, exc) from None
+                    bar.update(h)
         finally:
-            plant.step_time += tp
-            ctrl.step_time += tc
-            plant.exchange_time += xp
-            ctrl.exchange_time += xc
-            self._wall += clock() - wall0
+            for f, (t_step, t_exchange) in zip(self._fmus, ((acc[0], acc[2]), (acc[1], acc[3]))):
+                f.step_time += t_step
+                f.exchange_time += t_exchange
+            self._wall += _time.perf_counter() - wall0
             if bar is not None:
-                bar.close(t0 + self._k * h)
+                bar.n = self._k * h  # not the sum of the updates' rounding
+                bar.close()
+
+    def _operations(self) -> dict[str, tuple[_Fmu, str, Callable[[float, bool], None], int]]:
+        """The master's operations of one step from ``t``, by name (the words of :data:`_ORDER`).
+
+        Each is ``(fmu, fmi_function, call(t, full), slot)``: ``full`` also reads the
+        recorded outputs, the pushes pass the communication point ``t + h`` to the
+        exchange hook, and ``slot`` is where the call's time is added (0, 1: the
+        plant's, the controller's ``fmi2DoStep``; 2, 3: their get and set calls).
+        """
+        plant, ctrl, h = self.plant, self.controller, self.step_size
+        p_do, c_do = _raw(plant.slave, "fmi2DoStep"), _raw(ctrl.slave, "fmi2DoStep")
+        pc, cc = plant.slave.component, ctrl.slave.component
+        p_pull, c_pull = self._puller(plant), self._puller(ctrl)
+        p_push, c_push = self._pusher(plant), self._pusher(ctrl)
+        return {
+            "plant step": (plant, "fmi2DoStep", lambda t, full: p_do(pc, t, h, 1), 0),
+            "controller step": (ctrl, "fmi2DoStep", lambda t, full: c_do(cc, t, h, 1), 1),
+            "plant outputs": (plant, "fmi2GetReal", lambda t, full: p_pull(full), 2),
+            "controller outputs": (ctrl, "fmi2GetReal", lambda t, full: c_pull(full), 3),
+            "to controller": (ctrl, "fmi2SetReal", lambda t, full: c_push(t + h), 3),
+            "to plant": (plant, "fmi2SetReal", lambda t, full: p_push(t + h), 2),
+        }
+
+    def _stepper(self, acc: list[float]) -> Callable[[float, bool], None]:
+        """``step(t, full)``: one communication step from ``t`` in the run's ordering.
+
+        The operations run in the order :data:`_ORDER` gives for ``self.ordering``; the
+        time of each is added to ``acc[slot]``. A failed call raises :class:`CosimError`
+        naming the FMU, the function and the time (the step's start for ``fmi2DoStep``,
+        its end for the exchange).
+        """
+        ops = self._operations()
+        table = [ops[name] for name in _ORDER[self.ordering]]
+        clock, h = _time.perf_counter, self.step_size
+
+        def step(t: float, full: bool) -> None:
+            a = clock()
+            for fmu, function, call, slot in table:
+                try:
+                    call(t, full)
+                except CosimError:
+                    raise
+                except Exception as exc:  # noqa: BLE001 - fmpy raises FMICallException or Exception
+                    if function == "fmi2DoStep":
+                        raise fmu.error(function, t, exc, step=h) from None
+                    raise fmu.error(function, t + h, exc) from None
+                b = clock()
+                acc[slot] += b - a
+                a = b
+
+        return step
+
+    def _progress_bar(self, k_end: int) -> Any:
+        """A tqdm bar on stderr over the simulated time (``n``: seconds since ``start``) up to
+        step ``k_end``, with the real-time factor, or None when ``progress`` is off."""
+        if not self.progress:
+            return None
+        from tqdm import tqdm
+
+        start = self.start
+
+        class Bar(tqdm):
+            @property
+            def format_dict(self) -> dict:
+                d = super().format_dict
+                rate = (d["n"] - d["initial"]) / d["elapsed"] if d["elapsed"] > 0 else 0.0
+                d.update(t=start + d["n"], realtime=f"{rate:.2f}x real time")
+                return d
+
+        t_to = start + k_end * self.step_size
+        return Bar(total=t_to - start, initial=self.time - start, file=sys.stderr, mininterval=0.2,
+                   bar_format=f"[{{bar:30}}] {{percentage:5.1f}}% t = {{t:.3f}} / {t_to:.3f} s, {{realtime}}, "
+                              "ETA {remaining}")
 
     # ------------------------------------------------------------------ results
     def result(self) -> CosimResult:
@@ -794,13 +878,17 @@ class CoSimulation:
                          "Integer": np.array(g["Integer"][1][:], dtype=np.int32),
                          "Boolean": np.array(g["Boolean"][1][:], dtype=np.int32)}
                    for lab, g in self._get.items()}
+        if self.exchange_hook is not None:  # what the hook passed on: the inputs the FMUs hold
+            for lab, (_, transit) in self._transit.items():
+                buffers[lab]["transit"] = transit.copy()
         return CosimState(step_index=self._k, time=self.time, fmu_states=states, buffers=buffers)
 
     def set_state(self, state: CosimState) -> None:
         """Restore a state from :meth:`get_state` or :meth:`deserialize_state`.
 
         The recording is rewound to the state's time, and the exchanged values are
-        set again as the FMUs' inputs.
+        set again as the FMUs' inputs (with an exchange hook, the values it passed on
+        when the state was saved; the hook is not called).
         """
         self._require_state()
         for f in self._fmus:
@@ -818,9 +906,11 @@ class CoSimulation:
             for kind in ("Integer", "Boolean"):
                 buf = g[kind][1]
                 buf[:] = [int(x) for x in state.buffers[lab][kind]]
+            if "transit" in state.buffers[lab]:
+                self._transit[lab][1][:] = state.buffers[lab]["transit"]
         for f in self._fmus:
             try:
-                self._push(f)
+                self._push(f, state.time, hook=False)
             except Exception as exc:  # noqa: BLE001
                 raise f.error("fmi2SetReal", state.time, exc) from None
         self._k = state.step_index
@@ -861,13 +951,14 @@ class CoSimulation:
             return CosimState(
                 step_index=int(meta["step_index"]), time=float(meta["time"]),
                 fmu_states={f.label: z[f"fmu_{f.label}"].tobytes() for f in self._fmus},
-                buffers={f.label: {kind: z[f"buf_{f.label}_{kind}"] for kind in _TYPES}
+                buffers={f.label: {kind: z[f"buf_{f.label}_{kind}"] for kind in (*_TYPES, "transit")
+                                   if f"buf_{f.label}_{kind}" in z}
                          for f in self._fmus})
 
 
 def _raw(slave: Any, name: str) -> Callable[..., None]:
     """The FMI function ``name`` of an fmpy slave without fmpy's Python wrapper around it
-    (argument logging; a few microseconds a call, six calls a step): a status above
+    (argument logging, on each of the six calls a step): a status above
     ``fmi2Warning`` raises ``FMICallException`` as fmpy does. With an fmpy call logger
     set, fmpy's own wrapper is used, so that the calls are still logged."""
     if slave.fmiCallLogger is not None:
@@ -880,37 +971,6 @@ def _raw(slave: Any, name: str) -> Callable[..., None]:
             raise FMICallException(function=name, status=status)
 
     return call
-
-
-class _Progress:
-    """A plain-text progress bar on stderr, redrawn at most five times a second."""
-
-    def __init__(self, t_from: float, t_to: float, width: int = 30) -> None:
-        self.t_from, self.t_to, self.width = t_from, t_to, width
-        self.wall0 = _time.perf_counter()
-        self.next = 0.0
-        self.shown = False
-
-    def update(self, t: float, force: bool = False) -> None:
-        now = _time.perf_counter() - self.wall0
-        if now < self.next and not force:
-            return
-        self.next = now + 0.2
-        span = self.t_to - self.t_from
-        frac = 1.0 if span <= 0 else min(1.0, (t - self.t_from) / span)
-        filled = int(frac * self.width)
-        rate = (t - self.t_from) / now if now > 0 else 0.0
-        eta = (self.t_to - t) / rate if rate > 0 else float("nan")
-        sys.stderr.write(f"\r[{'#' * filled}{'.' * (self.width - filled)}] {100 * frac:5.1f}% "
-                         f"t = {t:.3f} / {self.t_to:.3f} s, {rate:.2f}x real time, ETA {eta:.0f} s  ")
-        sys.stderr.flush()
-        self.shown = True
-
-    def close(self, t: float) -> None:
-        self.update(t, force=True)
-        if self.shown:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
 
 
 # =========================================================================== the function
@@ -926,6 +986,7 @@ def run_cosimulation(
     record_every: int = 1,
     ordering: str = "gauss-seidel",
     progress: bool | None = None,
+    exchange_hook: ExchangeHook | None = None,
 ) -> CosimResult:
     """Run two FMUs connected by name from ``start`` to ``stop`` with a fixed step.
 
@@ -950,7 +1011,8 @@ def run_cosimulation(
     sim = CoSimulation(plant_fmu, controller_fmu, start=start, stop=stop, step=step,
                        plant_start_values=plant_start_values,
                        controller_start_values=controller_start_values, record=record,
-                       record_every=record_every, ordering=ordering, progress=progress)
+                       record_every=record_every, ordering=ordering, progress=progress,
+                       exchange_hook=exchange_hook)
     try:
         sim.open()
         sim.advance()

@@ -31,7 +31,7 @@ Running it with fmpy
 --------------------
 :func:`simulate_with_fmpy` runs the package with ``fmpy.ssp.simulate_ssp`` (fmpy
 0.3.32) and undoes what that runner does differently from an SSP-conforming
-importer, all read from ``fmpy/ssp/simulation.py``:
+importer:
 
 - it does not apply the SSD's parameter bindings (it parses them, but only uses
   its ``parameter_set`` argument), so the SSD's set is passed explicitly; it sets a
@@ -48,7 +48,7 @@ importer, all read from ``fmpy/ssp/simulation.py``:
   here are labelled with the end of the step;
 - it exchanges each connector with its own ``fmi2GetReal``/``fmi2SetReal`` call
   (about 900 calls a step here, against 4 in the master) and reads the energy
-  outputs at every step: 25 to 35 ms a step, about 5 minutes for the paper's 10 s.
+  outputs at every step (``benchmarks/endurance.py --only ssp`` measures the time).
 
 Compare its results with the master run with ``ordering="jacobi"``. The closed loop
 is sensitive to the one-step delay between the orderings: at t = 10 s the plant

@@ -12,8 +12,8 @@ Each FMU is staged in a temporary folder that holds the slave script, the
 :func:`fmu_common.contract.load_build_config`) and copies of the project
 packages ``fmu_common``, ``fmu_plate`` and ``fmu_controller`` without ``__pycache__``
 (not ``verification``, ``cosim``, ``plate_studies``, ``fmu_build`` or the benchmarks). Both FMUs
-bundle identical copies of the three packages (pythonfmu issue 228: FMUs loaded in
-one process share ``sys.modules``). pythonfmu's builder runs in a fresh Python
+bundle identical copies of the three packages (FMUs that pythonfmu loads into
+one process share its interpreter, and so ``sys.modules``). pythonfmu's builder runs in a fresh Python
 process whose working directory is the staging folder, so the FMU is built
 from, and instantiated with, exactly the files it carries. Before that, the
 imports of the slave script and of the bundled packages are checked: nothing

@@ -58,7 +58,7 @@ PAPER = PlateParameters()
 OBS_NX = 50
 #: Kelvin-Voigt damping of the plate in the robustness study
 ROBUSTNESS_DAMPING = 0.01
-#: progress counter of the sweeps (the command line turns it on, also when stderr is not a terminal)
+#: progress bars of the sweeps (the command line turns them on, also when stderr is not a terminal)
 _PROGRESS: bool | None = None
 #: Table 2's flow speed [m/s]
 U_TABLE2 = PhysicalPlate().U
@@ -120,9 +120,28 @@ EARLY = (math.sqrt(PAPER.eps), 3.5 * math.sqrt(PAPER.eps))
 
 def study_decay(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) -> dict:
     """Measured vs. assigned energy decay rate, and the control effort (study 1)."""
+    stop = 9.0 if quick else 12.0
+    cases, smooth = _decay_cases(quick, stop)
+    rows = _decay_rows(cases, smooth, fmus, client)
+    cols = ["name", "route", "ic", "damping", "delta", "l", "observer_nx", "designed_rate", "grid_ceiling",
+            "early_decay_rate",
+            "early_over_designed", "early_fit_t_start", "early_fit_t_end", "decay_rate", "measured_over_designed",
+            "fit_t_start", "fit_t_end", "energy_ratio", "energy_max_ratio", "mode1_rate", "mode2_rate", "mode3_rate",
+            "mode0_rate", "mode1_ratio", "mode2_ratio", "mode3_ratio", "peak_U1", "peak_U2", "peak_U3",
+            "status", "error", "wall_s", "init_s"]
+    write_csv(rows, out / "decay.csv", cols)
+    _plot_decay(rows, stop, out)
+    keys = ("name", "designed_rate", "grid_ceiling", "early_decay_rate", "decay_rate", "energy_ratio", "mode1_rate",
+            "mode3_rate", "peak_U1",
+            "peak_U2", "peak_U3", "status")
+    return {"rows": len(rows), "stop": stop, "early_window": EARLY,
+            "table": [{k: r.get(k) for k in keys} for r in rows]}
+
+
+def _decay_cases(quick: bool, stop: float) -> tuple[list[Case], list[tuple[Case, str]]]:
+    """Study 1's cases: through the FMUs, and in process from a smooth state (``(case, "eigen")``)."""
     deltas = (0.5, 2.0, 8.0) if quick else (0.5, 1.0, 2.0, 4.0, 8.0)
     gains = (5.0, 20.0)
-    stop = 9.0 if quick else 12.0
     # late fit: 3.5 sqrt(eps) = 6.06 s to the stop time; modes 0..3: free-edge amplitude rates (the assigned X)
     opts = CaseOptions(early_fit=EARLY, modes=3)
     cases = []
@@ -148,13 +167,18 @@ def study_decay(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) ->
                               labels={"route": "FMU", "ic": "paper", "damping": 0.01, "delta": d, "l": 5.0,
                                       "observer_nx": OBS_NX,
                                       "designed_rate": designed_energy_rate(PAPER, (d,) * 3, (5.0,) * 3)}))
-    rows = run_sweep(cases, fmus, client=client, progress=_PROGRESS, title="decay")
     # the same loop in process from a smooth state (open-loop eigenmodes, no fronts)
     smooth = [(Case(f"smooth delta={d:g} l=5", controller=_paper_controller(d, 5.0, observer_nx=OBS_NX), stop=stop,
                     options=opts,
                     labels={"route": "in-process", "ic": "eigen", "delta": d, "l": 5.0, "observer_nx": OBS_NX,
                             "designed_rate": designed_energy_rate(PAPER, (d,) * 3, (5.0,) * 3)}), "eigen")
               for d in deltas]
+    return cases, smooth
+
+
+def _decay_rows(cases: list[Case], smooth: list[tuple[Case, str]], fmus: FmuBundle, client: Any) -> list[dict]:
+    """Study 1's rows: the sweeps, the in-process runs, and each row's ceiling from the observer's grid."""
+    rows = run_sweep(cases, fmus, client=client, progress=_PROGRESS, title="decay")
     rows += map_parallel(_inprocess_task, smooth, client=client, progress=_PROGRESS, title="decay-smooth",
                          names=[c.name for c, _ in smooth])
     grid_tasks = sorted({(r["l"], r["observer_nx"]) for r in rows})
@@ -166,14 +190,11 @@ def study_decay(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) ->
         r["early_over_designed"] = _num(r.get("early_decay_rate")) / _num(r.get("designed_rate"))
         # what the discretized observer allows at most: 2 min(delta, slowest observer-error rate on its grid)
         r["grid_ceiling"] = 2 * min(r["delta"], ceilings.get((r["l"], r["observer_nx"]), float("nan")))
-    cols = ["name", "route", "ic", "damping", "delta", "l", "observer_nx", "designed_rate", "grid_ceiling",
-            "early_decay_rate",
-            "early_over_designed", "early_fit_t_start", "early_fit_t_end", "decay_rate", "measured_over_designed",
-            "fit_t_start", "fit_t_end", "energy_ratio", "energy_max_ratio", "mode1_rate", "mode2_rate", "mode3_rate",
-            "mode0_rate", "mode1_ratio", "mode2_ratio", "mode3_ratio", "peak_U1", "peak_U2", "peak_U3",
-            "status", "error", "wall_s", "init_s"]
-    write_csv(rows, out / "decay.csv", cols)
+    return rows
 
+
+def _plot_decay(rows: list[dict], stop: float, out: Path) -> None:
+    """``decay_rates.png``: measured against designed rates, and the control effort."""
     plt = _plt()
     fig, ax = plt.subplots(1, 2, figsize=(12, 4.6))
     def plain(r: dict) -> bool:
@@ -217,11 +238,6 @@ def study_decay(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) ->
     fig.tight_layout()
     fig.savefig(out / "decay_rates.png", dpi=120)
     plt.close(fig)
-    keys = ("name", "designed_rate", "grid_ceiling", "early_decay_rate", "decay_rate", "energy_ratio", "mode1_rate",
-            "mode3_rate", "peak_U1",
-            "peak_U2", "peak_U3", "status")
-    return {"rows": len(rows), "stop": stop, "early_window": EARLY,
-            "table": [{k: r.get(k) for k in keys} for r in rows]}
 
 
 # =========================================================================== 2. flutter
@@ -355,6 +371,19 @@ def study_flutter(fmus: FmuBundle | None, out: Path, client: Any, quick: bool = 
     first_bad = next((U for U in speeds if not ok_by_U[U]), None)
 
     # closed loops through the FMUs at a few speeds below and at the limit
+    fmu_rows = _flutter_fmu_rows(fmus, speeds, delta, l, quick, out, client)
+    _plot_flutter(rows, plate_rows, modes, delta, l, limit, out)
+    return {"speeds": list(speeds), "modes": list(modes), "delta": delta, "l": l, "kernel_limit_U": limit,
+            "first_failing_U": first_bad,
+            "kernel_limit_xi": flow_parameters(limit).xi if limit is not None else None,
+            "kernel_limit_weight": flow_parameters(limit).riemann_weight_max if limit is not None else None,
+            "plate": [{k: r.get(k) for k in ("U", "plate_abscissa", "plate_argmax_block")} for r in plate_rows],
+            "fmu": [{k: r.get(k) for k in ("U", "designed_rate", "decay_rate", "status")} for r in fmu_rows]}
+
+
+def _flutter_fmu_rows(fmus: FmuBundle | None, speeds: Sequence[float], delta: float, l: float, quick: bool,
+                      out: Path, client: Any) -> list[dict]:
+    """Study 2's closed loops through the FMUs at U = 60, 200, 300 m/s (``flutter_fmu.csv``); none when quick."""
     fmu_rows: list[dict] = []
     if fmus is not None and not quick:
         fmu_speeds = [U for U in (60.0, 200.0, 300.0) if U in speeds]
@@ -372,7 +401,12 @@ def study_flutter(fmus: FmuBundle | None, out: Path, client: Any, quick: bool = 
                   ["name", "U", "theta", "xi", "designed_rate", "early_decay_rate", "decay_rate", "fit_t_start",
                    "fit_t_end",
                    "energy_ratio", "peak_U1", "peak_U2", "peak_U3", "status", "error", "wall_s"])
+    return fmu_rows
 
+
+def _plot_flutter(rows: list[dict], plate_rows: list[dict], modes: Sequence[int], delta: float, l: float,
+                  limit: float | None, out: Path) -> None:
+    """``flutter.png``: open-loop growth, kernel accuracy, closed-loop abscissa against the flow speed."""
     plt = _plt()
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.3))
     for n in modes:
@@ -419,12 +453,6 @@ def study_flutter(fmus: FmuBundle | None, out: Path, client: Any, quick: bool = 
     fig.tight_layout()
     fig.savefig(out / "flutter.png", dpi=120)
     plt.close(fig)
-    return {"speeds": list(speeds), "modes": list(modes), "delta": delta, "l": l, "kernel_limit_U": limit,
-            "first_failing_U": first_bad,
-            "kernel_limit_xi": flow_parameters(limit).xi if limit is not None else None,
-            "kernel_limit_weight": flow_parameters(limit).riemann_weight_max if limit is not None else None,
-            "plate": [{k: r.get(k) for k in ("U", "plate_abscissa", "plate_argmax_block")} for r in plate_rows],
-            "fmu": [{k: r.get(k) for k in ("U", "designed_rate", "decay_rate", "status")} for r in fmu_rows]}
 
 
 # =========================================================================== 3. robustness
@@ -544,71 +572,67 @@ def _eigen_state(model, blocks: Sequence[int], per_block: int, energy: float):
     return PlateState(0.0, z * math.sqrt(energy / model.energy(st)))
 
 
-def run_inprocess(case: Case, ic_modes: Sequence[int] | str) -> dict:
+def _inprocess_setup(case: Case, ic_modes: Sequence[int] | str):
+    """The plant, its initial state with modes ``ic_modes`` and the controller settings of ``case``.
+
+    Plant and controller settings are the case's start values with the FMUs' defaults
+    (plate grid, ``dt_max`` 1 ms, ``observer_nx`` 50, ``kernel_dx`` 0.01).
+    """
+    from fmu_controller.controller import ControllerSettings
+    from fmu_plate.plate2d import PlateGrid, PlateModel
+
+    pv, cv = case.plant_values, case.controller_values
+    params = PAPER.replace(**{k: pv[k] for k in PAPER.as_dict() if k in pv})
+    model = PlateModel(params, PlateGrid(stations=37), damping=float(pv.get("damping", 0.0)), dt_max=1e-3)
+    scale = float(pv.get("ic_scale", 1.0))
+    if isinstance(ic_modes, str):
+        if ic_modes != "eigen":
+            raise ValueError(f"ic_modes = {ic_modes!r}: give mode numbers or 'eigen'")
+        paper = model.state_from_fields(**_modal_fields(model, (0, 1, 2, 3), scale))
+        state = _eigen_state(model, (0, 1, 2, 3), 3, model.energy(paper))
+    else:
+        state = model.state_from_fields(**_modal_fields(model, ic_modes, scale))
+    cparams = params.replace(**{k: cv[k] for k in PAPER.as_dict() if k in cv})
+    settings = ControllerSettings(
+        params=cparams, N=int(cv.get("N", 3)),
+        delta=(cv.get("delta1", 5.0), cv.get("delta2", 5.0), cv.get("delta3", 5.0)),
+        l=(cv.get("l1", 5.0), cv.get("l2", 5.0), cv.get("l3", 5.0)),
+        control_enabled=bool(cv.get("control_enabled", True)), stations=37, field_rows=5,
+        observer_nx=int(cv.get("observer_nx", OBS_NX)), kernel_dx=float(cv.get("kernel_dx", 0.01)),
+        collocated=bool(cv.get("collocated", ControllerSettings.collocated)))
+    return model, state, settings
+
+
+def run_inprocess_case(case: Case, ic_modes: Sequence[int] | str) -> dict:
     """One case with the FMUs' numerics in process, from an initial state with modes ``ic_modes``.
 
     ``ic_modes`` is a sequence of Fourier modes (the paper's per-mode state on each),
     or ``"eigen"``: the three lowest-frequency open-loop eigenmodes of y-blocks 0..3
     with the paper's initial energy (:func:`_eigen_state`), a smooth state.
 
-    Same loop as the master (Gauss-Seidel, plant first): ``PlateModel.step`` with
-    the held loads, the new free-edge values to ``PlateControllerCore.step``, its
-    loads to the plant; at t = 0 ``core.start``. Plant and controller settings are
-    the case's start values with the FMUs' defaults (plate grid, ``dt_max`` 1 ms,
-    ``observer_nx`` 50, ``kernel_dx`` 0.01). Returns the metrics row of
-    :func:`plate_studies.sweep.case_metrics` (a worker task; never raises).
+    The loop is :func:`plate_studies.inprocess.run_inprocess`, the master's
+    Gauss-Seidel ordering (plant step, edge values, controller step; at t = 0
+    ``core.start``), on the plant and settings of :func:`_inprocess_setup`. Returns the
+    metrics row of :func:`plate_studies.sweep.case_metrics` (a worker task; never raises).
     """
-    from fmu_controller.controller import ControllerSettings, PlateControllerCore
-    from fmu_plate.plate2d import PlateGrid, PlateModel
-
     from cosim.results import CosimResult
+
+    from .inprocess import run_inprocess
 
     t0 = time.perf_counter()
     ic_label = ic_modes if isinstance(ic_modes, str) else " ".join(str(n) for n in ic_modes)
     row: dict[str, Any] = {**case.describe(), "ic_modes": ic_label, "status": "error", "error": ""}
     try:
-        pv, cv = case.plant_values, case.controller_values
-        params = PAPER.replace(**{k: pv[k] for k in PAPER.as_dict() if k in pv})
-        model = PlateModel(params, PlateGrid(stations=37), damping=float(pv.get("damping", 0.0)), dt_max=1e-3)
-        scale = float(pv.get("ic_scale", 1.0))
-        if isinstance(ic_modes, str):
-            if ic_modes != "eigen":
-                raise ValueError(f"ic_modes = {ic_modes!r}: give mode numbers or 'eigen'")
-            paper = model.state_from_fields(**_modal_fields(model, (0, 1, 2, 3), scale))
-            state = _eigen_state(model, (0, 1, 2, 3), 3, model.energy(paper))
-        else:
-            state = model.state_from_fields(**_modal_fields(model, ic_modes, scale))
-        cparams = params.replace(**{k: cv[k] for k in PAPER.as_dict() if k in cv})
-        settings = ControllerSettings(
-            params=cparams, N=int(cv.get("N", 3)),
-            delta=(cv.get("delta1", 5.0), cv.get("delta2", 5.0), cv.get("delta3", 5.0)),
-            l=(cv.get("l1", 5.0), cv.get("l2", 5.0), cv.get("l3", 5.0)),
-            control_enabled=bool(cv.get("control_enabled", True)), stations=37, field_rows=5,
-            observer_nx=int(cv.get("observer_nx", OBS_NX)), kernel_dx=float(cv.get("kernel_dx", 0.01)),
-            collocated=bool(cv.get("collocated", ControllerSettings.collocated)))
-        core = PlateControllerCore(settings, dt=case.step)
-        init_s = time.perf_counter() - t0
-        h, n_steps, every = case.step, round(case.stop / case.step), case.record_every
+        model, state, settings = _inprocess_setup(case, ic_modes)
+        setup_s = time.perf_counter() - t0
+        run = run_inprocess(settings=settings, stop=case.stop, step=case.step, record_every=case.record_every,
+                            plant=model, state=state, record_final=True)
+        nt = len(run.time)
         names = (["energy"] + [f"{c}[{j}]" for c in ("U1", "U2", "U3") for j in range(1, 38)]
                  + [f"{c}[{j}]" for c in ("w", "alpha", "beta") for j in range(1, 38)])
-        rec_t, rec_v = [], []
-
-        def store(t: float, st, loads: np.ndarray, edge: np.ndarray) -> None:
-            rec_t.append(t)
-            rec_v.append(np.concatenate([[model.energy(st)], loads.ravel(), edge[[0, 3, 6]].ravel()]))
-
-        edge = np.vstack(model.edge_output_arrays(state))      # free edge, then actuated edge
-        loads = core.start(edge)
-        store(0.0, state, loads, edge)
-        for k in range(n_steps):
-            state = model.step(state, h, loads[0], loads[1], loads[2])
-            edge = np.vstack(model.edge_output_arrays(state))
-            loads = core.step(edge)
-            if (k + 1) % every == 0 or k + 1 == n_steps:
-                store((k + 1) * h, state, loads, edge)
-        res = CosimResult(np.array(rec_t), names, np.array(rec_v))
-        row.update(case_metrics(case, res))
-        row["init_s"] = init_s
+        values = np.column_stack([run.energy, run.loads.reshape(nt, -1), run.edge[:, [0, 3, 6]].reshape(nt, -1)])
+        row.update(case_metrics(case, CosimResult(run.time, names, values)))
+        row["init_s"] = setup_s + run.info["init_s"]  # plant and initial state, then the controller
     except Exception as exc:  # noqa: BLE001 - a failed case is a row
         msg = f"{type(exc).__name__}: {exc}"
         row["status"] = "diverged" if "blew up" in msg else "error"
@@ -618,7 +642,7 @@ def run_inprocess(case: Case, ic_modes: Sequence[int] | str) -> dict:
 
 
 def _inprocess_task(task: tuple[Case, tuple[int, ...]]) -> dict:
-    return run_inprocess(*task)
+    return run_inprocess_case(*task)
 
 
 def study_truncation(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) -> dict:
@@ -709,7 +733,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="a reduced set (minutes instead of tens of minutes)")
     ap.add_argument("--out", default=str(DEFAULT_OUT), help="output folder (default docs/studies)")
     ap.add_argument("--fmu-dir", default=str(REPO / "dist"), help="FMU build folder (default dist)")
-    ap.add_argument("--no-progress", action="store_true", help="no 'k/n done' lines on stderr")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
     a = ap.parse_args(argv)
     global _PROGRESS
     _PROGRESS = not a.no_progress

@@ -36,9 +36,9 @@ is a separate process (``processes=True``): pythonfmu FMUs loaded into one proce
 share ``sys.modules``, and fmpy's logger is process-global.
 
 Perturbed exchanges (:class:`CaseOptions` ``noise``, ``saturation``). The FMUs have
-no noise or saturation parameter, so the worker steps the co-simulation itself
-(:func:`run_perturbed`, on :class:`cosim.master.CoSimulation`'s FMU instances, with
-the master's Gauss-Seidel order) and changes the exchanged values:
+no noise or saturation parameter, so the worker changes the exchanged values
+through the master's exchange hook (:func:`run_perturbed`: a :class:`Perturbation`
+on :class:`cosim.master.CoSimulation`, Gauss-Seidel order):
 
 * ``noise = s``: every measurement the controller receives gets independent white
   Gaussian noise (a new draw at every communication point, seeded by
@@ -64,7 +64,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import ctypes
 import hashlib
 import math
 import os
@@ -81,13 +80,14 @@ import numpy as np
 
 from verification.decay import fit_decay_rate
 from fmu_common.contract import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS
-from cosim.master import CosimError, CosimResult, CoSimulation, run_cosimulation
+from cosim.master import TO_CONTROLLER, TO_PLANT, CosimError, CosimResult, CoSimulation, run_cosimulation
 
 __all__ = [
     "CaseOptions",
     "Case",
     "FmuBundle",
     "run_case",
+    "Perturbation",
     "run_perturbed",
     "case_metrics",
     "local_client",
@@ -143,7 +143,7 @@ class CaseOptions:
         falls to ``energy_floor``).
     record_interval : float
         Time between recorded samples [s] (``record_every = round(record_interval /
-        step)``, at least 1). Reading ``energy`` costs the plant milliseconds, so it
+        step)``, at least 1). Reading ``energy`` takes the plant's whole field, so it
         is sampled, not read every step; the peaks of ``|U|`` are over these samples.
     energy_floor : float
         The fit stops at the first sample with ``energy <= energy_floor * energy(0)``.
@@ -441,126 +441,100 @@ def case_metrics(case: Case, result: CosimResult) -> dict[str, Any]:
 
 
 # =========================================================================== one case
+class Perturbation:
+    """The exchange hook of a perturbed case (module docstring): noise on the measurements
+    the controller receives, saturation of the loads the plant receives.
+
+    Parameters
+    ----------
+    options : CaseOptions
+        ``noise``, ``noise_seed`` and ``saturation`` are used.
+    measurements, loads : sequence of str
+        The names of the values in transit to the controller and to the plant
+        (:meth:`cosim.master.CoSimulation.exchanged_names`).
+    """
+
+    def __init__(self, options: CaseOptions, measurements: Sequence[str], loads: Sequence[str]) -> None:
+        self.noise = options.noise
+        self.measurements = list(measurements)
+        self.rng = np.random.default_rng(options.noise_seed)
+        self.sigma: np.ndarray | None = None
+        self.saturation = options.saturation
+        self.limits = None if self.saturation is None else self._limits(loads)
+
+    def __call__(self, direction: str, t: float, values: np.ndarray) -> None:
+        if direction == TO_CONTROLLER:
+            if self.noise > 0:
+                if self.sigma is None:  # the first exchange, at t = 0
+                    self.sigma = self._noise_levels(values)
+                values += self.sigma * self.rng.standard_normal(values.size)
+        elif self.limits is not None:
+            self.saturate(values)
+
+    def _noise_levels(self, values: np.ndarray) -> np.ndarray:
+        """Standard deviation per value: ``noise`` times its family's RMS over the stations;
+        a family that is zero takes the largest RMS of its field (w, alpha or beta)."""
+        fam = np.array([MEASUREMENTS.index(n.split("[")[0]) for n in self.measurements])
+        rms = np.array([math.sqrt(np.mean(values[fam == k] ** 2)) if np.any(fam == k) else 0.0
+                        for k in range(len(MEASUREMENTS))])
+        field = [name.removeprefix("act_").split("_")[0] for name in MEASUREMENTS]
+        for k in np.flatnonzero(rms == 0.0):
+            rms[k] = max(r for r, f in zip(rms, field) if f == field[k])
+        return self.noise * rms[fam]
+
+    def _limits(self, loads: Sequence[str]) -> np.ndarray:
+        """The clip level of each load named in ``loads`` (``U2[5]``: that of ``U2``)."""
+        return np.asarray(self.saturation)[[LOADS.index(n.split("[")[0]) for n in loads]]
+
+    def saturate(self, values: np.ndarray) -> None:
+        """Clip loads (in the order of ``loads``) to the limits, in place."""
+        np.clip(values, -self.limits, self.limits, out=values)
+
+    def felt(self, result: CosimResult) -> CosimResult:
+        """``result`` with its recorded loads (the controller's outputs) saturated as the plant received them."""
+        if self.saturation is not None:
+            cols = [i for i, n in enumerate(result.names) if n.split("[")[0] in LOADS]
+            limits = self._limits([result.names[i] for i in cols])
+            result.values[:, cols] = np.clip(result.values[:, cols], -limits, limits)
+        return result
+
+
+def _stations(controller_fmu: str | Path) -> int:
+    """``Ns`` of a PlateController FMU (the number of ``U1[j]`` outputs)."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(controller_fmu))
+    return sum(1 for v in md.modelVariables if v.name.startswith("U1["))
+
+
 def run_perturbed(case: Case, plant_fmu: str | Path, controller_fmu: str | Path) -> CosimResult:
     """Run ``case`` with its measurement noise and/or load saturation (module docstring).
 
-    Steps :class:`cosim.master.CoSimulation`'s two FMU instances in the master's
-    Gauss-Seidel order (plant step, plant outputs to the controller, controller step,
-    controller outputs to the plant), with the perturbation applied to the values
-    in transit, the exchange at t = 0 included. With ``noise = 0`` and no saturation
+    :class:`cosim.master.CoSimulation` in its Gauss-Seidel ordering, with a
+    :class:`Perturbation` as its exchange hook: the values in transit are changed, the
+    exchange at t = 0 included. The recorded loads are the saturated ones (what the
+    plate felt). A failed run raises :class:`cosim.master.CosimError` whose ``partial``
+    holds what was recorded before the failure. With ``noise = 0`` and no saturation
     it reproduces :func:`cosim.master.run_cosimulation` (``tests/test_sweep.py``).
     """
-    o = case.options
     sim = CoSimulation(plant_fmu, controller_fmu, stop=case.stop, step=case.step,
                        plant_start_values=case.plant_values, controller_start_values=case.controller_values,
-                       record=["energy"], record_every=case.record_every, progress=False)
-    plant, ctrl = sim.plant, sim.controller
-    p_out = set(plant.names("output"))
-    c_out = set(ctrl.names("output"))
-    meas = [n for n in ctrl.names("input") if n in p_out]
-    loads = [n for n in plant.names("input") if n in c_out]
-    if len(meas) != len(ctrl.names("input")) or len(loads) != len(plant.names("input")):
-        raise CosimError("perturbed runs need every input connected by name")
-    stations = sum(1 for n in meas if n.startswith("w["))
-    edge = [f"{c}[{j}]" for c in ("w", "alpha", "beta") for j in range(1, stations + 1)] if o.modes >= 0 else []
-    rec_plant = ["energy"] + edge
-
-    def arrays(f, names):
-        vr = (ctypes.c_uint * len(names))(*[f.vr(n) for n in names])
-        buf = (ctypes.c_double * len(names))()
-        return vr, buf, np.ctypeslib.as_array(buf)
-
-    m_vr_p, m_buf_p, m_np_p = arrays(plant, meas)       # plant outputs (clean)
-    m_vr_c, m_buf_c, m_np_c = arrays(ctrl, meas)        # controller inputs (perturbed)
-    u_vr_c, u_buf_c, u_np_c = arrays(ctrl, loads)       # controller outputs
-    u_vr_p, u_buf_p, u_np_p = arrays(plant, loads)      # plant inputs (clipped)
-    r_vr, r_buf, r_np = arrays(plant, rec_plant)
-    fam_of_load = np.array([LOADS.index(n.split("[")[0]) for n in loads])
-    limits = None if o.saturation is None else np.asarray(o.saturation)[fam_of_load]
-    rng = np.random.default_rng(o.noise_seed)
-    h, n_steps, every = case.step, round(case.stop / case.step), case.record_every
-    steps = list(range(0, n_steps + 1, every))
-    if steps[-1] != n_steps:
-        steps.append(n_steps)
-    times = np.array(steps, dtype=float) * h
-    values = np.full((len(steps), len(rec_plant) + len(loads)), np.nan)
-    row = 0
-    sigma = None
-    t = 0.0
-    current, function = plant, "fmi2GetReal"
-    wall0 = time.perf_counter()
+                       record=case.record(_stations(controller_fmu)), record_every=case.record_every,
+                       progress=False)
+    hook = Perturbation(case.options, sim.exchanged_names(TO_CONTROLLER), sim.exchanged_names(TO_PLANT))
+    sim.exchange_hook = hook
     try:
         sim.open()
-        init_s = time.perf_counter() - wall0
-        ps, cs = plant.slave, ctrl.slave
-        pc, cc = ps.component, cs.component
-        nm, nu, nr = len(meas), len(loads), len(rec_plant)
-
-        def to_controller() -> None:
-            nonlocal sigma
-            ps.fmi2GetReal(pc, m_vr_p, nm, m_buf_p)
-            if o.noise > 0:
-                if sigma is None:  # per-family RMS at t = 0 (module docstring)
-                    fam = np.array([MEASUREMENTS.index(n.split("[")[0]) for n in meas])
-                    rms = np.array([math.sqrt(np.mean(m_np_p[fam == k] ** 2)) if np.any(fam == k) else 0.0
-                                    for k in range(len(MEASUREMENTS))])
-                    # a family that is zero at t = 0 takes the largest RMS of its field (w, alpha or beta)
-                    field = [name.removeprefix("act_").split("_")[0] for name in MEASUREMENTS]
-                    for k in np.flatnonzero(rms == 0.0):
-                        rms[k] = max(r for r, f in zip(rms, field) if f == field[k])
-                    sigma = o.noise * rms[fam]
-                m_np_c[:] = m_np_p + sigma * rng.standard_normal(nm)
-            else:
-                m_np_c[:] = m_np_p
-            cs.fmi2SetReal(cc, m_vr_c, nm, m_buf_c)
-
-        def to_plant() -> None:
-            cs.fmi2GetReal(cc, u_vr_c, nu, u_buf_c)
-            if limits is not None:
-                np.clip(u_np_c, -limits, limits, out=u_np_p)
-            else:
-                u_np_p[:] = u_np_c
-            ps.fmi2SetReal(pc, u_vr_p, nu, u_buf_p)
-
-        def store() -> None:
-            nonlocal row
-            ps.fmi2GetReal(pc, r_vr, nr, r_buf)
-            values[row, :nr] = r_np
-            values[row, nr:] = u_np_p
-            row += 1
-
-        current, function = plant, "exchange at t = 0"
-        to_controller()
-        current = ctrl
-        to_plant()
-        store()
-        for k in range(n_steps):
-            t = k * h
-            current, function = plant, "fmi2DoStep"
-            ps.fmi2DoStep(pc, t, h, 1)
-            function = "fmi2GetReal"
-            to_controller()
-            current, function = ctrl, "fmi2DoStep"
-            cs.fmi2DoStep(cc, t, h, 1)
-            function = "fmi2GetReal"
-            to_plant()
-            if (k + 1) % every == 0 or k + 1 == n_steps:
-                current, function = plant, "fmi2GetReal"
-                store()
-    except CosimError:
-        sim.close()
-        raise
-    except Exception as exc:  # noqa: BLE001 - fmpy raises FMICallException
-        err = current.error(function, t, exc, step=h if function == "fmi2DoStep" else None)
-        sim.close()
+        sim.advance()
+    except CosimError as err:
         # keep what was recorded: the caller reports divergence with the partial record
-        err.partial = CosimResult(times[:row], rec_plant + loads, values[:row],
-                                  info={"wall_time_s": time.perf_counter() - wall0})
-        raise err from None
-    sim.close()
-    return CosimResult(times, rec_plant + loads, values,
-                       info={"wall_time_s": time.perf_counter() - wall0, "init_time_s": init_s,
-                             "perturbed": True})
+        err.partial = hook.felt(sim.result())
+        raise
+    finally:
+        sim.close()
+    res = hook.felt(sim.result())
+    res.info["perturbed"] = True
+    return res
 
 
 def _looks_diverged(message: str) -> bool:
@@ -581,20 +555,16 @@ def run_case(case: Case, fmus: FmuBundle | Mapping[str, str | Path]) -> dict[str
     row.update({"status": "error", "error": "", "worker": f"{socket.gethostname()}:{os.getpid()}"})
     try:
         paths = fmus.paths() if isinstance(fmus, FmuBundle) else {k: str(v) for k, v in fmus.items()}
-        stations = None
         try:
             if case.options.perturbed:
                 res = run_perturbed(case, paths[PLANT], paths[CONTROLLER])
             else:
-                from fmpy import read_model_description
-
-                md = read_model_description(paths[CONTROLLER])
-                stations = sum(1 for v in md.modelVariables if v.name.startswith("U1["))
                 res = run_cosimulation(paths[PLANT], paths[CONTROLLER], stop=case.stop, step=case.step,
                                        plant_start_values=case.plant_values,
                                        controller_start_values=case.controller_values,
-                                       record=case.record(stations), record_every=case.record_every,
-                                       ordering=case.options.ordering, progress=False)
+                                       record=case.record(_stations(paths[CONTROLLER])),
+                                       record_every=case.record_every, ordering=case.options.ordering,
+                                       progress=False)
         except CosimError as exc:
             # one line (a CSV cell): the FMU's log messages follow the first line
             row["error"] = " | ".join(ln.strip() for ln in str(exc).splitlines() if ln.strip())[:800]
@@ -637,31 +607,32 @@ def local_client(n_workers: int = 2, scheduler: str | None = None) -> Iterator[A
         yield client
 
 
-class _Counter:
-    """``k/n done`` lines on stderr: redrawn in place on a terminal, one line per case otherwise."""
+def _gather(futures: Sequence[Any], names: Sequence[str], failed: Callable[[int, Exception], dict], title: str,
+            progress: bool | None) -> list[dict]:
+    """The futures' rows in their order, collected as they complete, with a tqdm bar on stderr.
 
-    def __init__(self, total: int, title: str, enabled: bool | None) -> None:
-        self.total, self.title = total, title
-        self.enabled = sys.stderr.isatty() if enabled is None else bool(enabled)
-        self.tty = sys.stderr.isatty()
-        self.done = 0
-        self.t0 = time.perf_counter()
+    ``failed(i, exc)`` is the row of a future that raised. ``progress``: None shows
+    the bar only when stderr is a terminal.
+    """
+    from distributed import as_completed
+    from tqdm import tqdm
 
-    def update(self, row: Mapping[str, Any]) -> None:
-        self.done += 1
-        if not self.enabled:
-            return
-        el = time.perf_counter() - self.t0
-        eta = el / self.done * (self.total - self.done)
-        msg = (f"{self.title}: {self.done}/{self.total} done, {el:.0f} s elapsed, ETA {eta:.0f} s; "
-               f"last {row.get('name')} {row.get('status')} ({row.get('wall_s', float('nan')):.1f} s)")
-        if self.tty:
-            sys.stderr.write("\r" + msg[:150].ljust(150))
-            if self.done == self.total:
-                sys.stderr.write("\n")
-        else:
-            sys.stderr.write(msg + "\n")
-        sys.stderr.flush()
+    index = {f.key: i for i, f in enumerate(futures)}
+    rows: list[dict | None] = [None] * len(futures)
+    enabled = sys.stderr.isatty() if progress is None else bool(progress)
+    with tqdm(total=len(futures), desc=title, unit="case", file=sys.stderr, disable=not enabled) as bar:
+        for fut in as_completed(futures):
+            i = index[fut.key]
+            try:
+                rows[i] = fut.result()
+            except Exception as exc:  # noqa: BLE001 - worker died, task cancelled, ...
+                rows[i] = failed(i, exc)
+            row = rows[i] or {}
+            bar.set_postfix_str(f"last {row.get('name', names[i])} {row.get('status', 'done')} "
+                                f"({row.get('wall_s', float('nan')):.1f} s)", refresh=False)
+            bar.update(1)
+            fut.release()
+    return [r for r in rows]  # type: ignore[misc]
 
 
 def map_parallel(func: Callable[[Any], dict], items: Sequence[Any], *, client: Any = None,
@@ -673,8 +644,6 @@ def map_parallel(func: Callable[[Any], dict], items: Sequence[Any], *, client: A
     fails or whose worker dies becomes ``{"name": ..., "status": "error", "error": ...}``).
     With ``client`` given it is used as is; otherwise :func:`local_client`.
     """
-    from distributed import as_completed
-
     items = list(items)
     names = [str(getattr(it, "name", i)) for i, it in enumerate(items)] if names is None else list(names)
     if not items:
@@ -682,18 +651,9 @@ def map_parallel(func: Callable[[Any], dict], items: Sequence[Any], *, client: A
     with (contextlib.nullcontext(client) if client is not None
           else local_client(n_workers, scheduler)) as cl:
         futures = cl.map(func, items, pure=False, key=[f"{title}-{i}-{names[i]}" for i in range(len(items))])
-        index = {f.key: i for i, f in enumerate(futures)}
-        rows: list[dict | None] = [None] * len(items)
-        bar = _Counter(len(items), title, progress)
-        for fut in as_completed(futures):
-            i = index[fut.key]
-            try:
-                rows[i] = fut.result()
-            except Exception as exc:  # noqa: BLE001 - worker died, task cancelled, ...
-                rows[i] = {"name": names[i], "status": "error", "error": f"{type(exc).__name__}: {exc}"[:500]}
-            bar.update({"name": names[i], "status": "done", **(rows[i] or {})})
-            fut.release()
-    return [r for r in rows]  # type: ignore[misc]
+        return _gather(futures, names, lambda i, exc: {"name": names[i], "status": "error",
+                                                       "error": f"{type(exc).__name__}: {exc}"[:500]},
+                       title, progress)
 
 
 def run_sweep(cases: Sequence[Case], fmus: FmuBundle | Mapping[str, str | Path], *, client: Any = None,
@@ -713,7 +673,7 @@ def run_sweep(cases: Sequence[Case], fmus: FmuBundle | Mapping[str, str | Path],
         Address of an existing scheduler (``tcp://host:8786``); else a LocalCluster
         with ``n_workers`` single-threaded worker processes is started and stopped.
     progress : bool, optional
-        A ``k/n done`` counter on stderr; default when stderr is a terminal.
+        A progress bar (tqdm) on stderr; default when stderr is a terminal.
     """
     cases = list(cases)
     for c in cases:
@@ -730,20 +690,11 @@ def run_sweep(cases: Sequence[Case], fmus: FmuBundle | Mapping[str, str | Path],
         shipped = cl.scatter(bundle, broadcast=True, hash=False)
         futures = [cl.submit(run_case, c, shipped, pure=False, key=f"{title}-{i}-{c.name}")
                    for i, c in enumerate(cases)]
-        from distributed import as_completed
-
-        index = {f.key: i for i, f in enumerate(futures)}
-        rows: list[dict | None] = [None] * len(cases)
-        bar = _Counter(len(cases), title, progress)
-        for fut in as_completed(futures):
-            i = index[fut.key]
-            try:
-                rows[i] = fut.result()
-            except Exception as exc:  # noqa: BLE001 - e.g. the worker process died in an FMU
-                rows[i] = {**cases[i].describe(), "status": "error", "error": f"{type(exc).__name__}: {exc}"[:500]}
-            bar.update(rows[i])
-            fut.release()
-    return [r for r in rows]  # type: ignore[misc]
+        # a task that raised: e.g. the worker process died in an FMU
+        return _gather(futures, [c.name for c in cases],
+                       lambda i, exc: {**cases[i].describe(), "status": "error",
+                                       "error": f"{type(exc).__name__}: {exc}"[:500]},
+                       title, progress)
 
 
 # =========================================================================== tables
