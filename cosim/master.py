@@ -878,7 +878,7 @@ class CoSimulation:
                          "Integer": np.array(g["Integer"][1][:], dtype=np.int32),
                          "Boolean": np.array(g["Boolean"][1][:], dtype=np.int32)}
                    for lab, g in self._get.items()}
-        if self.exchange_hook is not None:  # what the hook passed on: the inputs the FMUs hold
+        if self.exchange_hook is not None:  # buffers[label]["transit"]: what the hook passed on to label
             for lab, (_, transit) in self._transit.items():
                 buffers[lab]["transit"] = transit.copy()
         return CosimState(step_index=self._k, time=self.time, fmu_states=states, buffers=buffers)
@@ -888,7 +888,8 @@ class CoSimulation:
 
         The recording is rewound to the state's time, and the exchanged values are
         set again as the FMUs' inputs (with an exchange hook, the values it passed on
-        when the state was saved; the hook is not called).
+        when the state was saved, without calling it again, if the state was saved
+        with a hook).
         """
         self._require_state()
         for f in self._fmus:
@@ -910,7 +911,7 @@ class CoSimulation:
                 self._transit[lab][1][:] = state.buffers[lab]["transit"]
         for f in self._fmus:
             try:
-                self._push(f, state.time, hook=False)
+                self._push(f, state.time, hook="transit" not in state.buffers[f.label])
             except Exception as exc:  # noqa: BLE001
                 raise f.error("fmi2SetReal", state.time, exc) from None
         self._k = state.step_index
