@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fmu_common.blas import blas_single
 from fmu_common.parameters import ParameterError, PlateParameters
 from fmu_common.contract import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS
 
@@ -172,6 +173,7 @@ class PlateControllerCore:
         :func:`fmu_controller.observer_kernels.observer_kernels`).
     """
 
+    @blas_single  # one BLAS thread: the same numbers in every host (fmu_common.blas)
     def __init__(self, settings: ControllerSettings, dt: float, cache_dir: str | Path | None = None) -> None:
         if not isinstance(settings, ControllerSettings):
             raise ParameterError(f"settings = {settings!r} must be ControllerSettings")
@@ -236,6 +238,7 @@ class PlateControllerCore:
         self._load_map = Q.reshape(3 * ns, M * 3)
 
     # ------------------------------------------------------------------ state
+    @blas_single
     def reset(self) -> None:
         """Observers at zero, no sample seen yet, loads zero."""
         self._step = make_step(self.modes, self.settings.control_enabled, self.settings.step_realization)
@@ -265,6 +268,7 @@ class PlateControllerCore:
         self.steps = int(state["steps"])
         self.loads = np.array(state["loads"], dtype=float)
 
+    @blas_single
     def set_dt(self, dt: float) -> None:
         """Re-discretize every observer exactly for a new sample time (the state carries over)."""
         if not (isinstance(dt, numbers.Real) and math.isfinite(dt) and dt > 0):
@@ -321,6 +325,7 @@ class PlateControllerCore:
         return (self._load_map @ U.ravel()).reshape(3, -1)
 
     # ------------------------------------------------------------------ running
+    @blas_single
     def start(self, meas: np.ndarray) -> np.ndarray:
         """Take the first sample (observers stay as they are) and return the loads ``(3, Ns)``.
 
@@ -338,6 +343,7 @@ class PlateControllerCore:
         self.loads = self._synthesize(self._U)
         return self.loads.copy()
 
+    @blas_single
     def step(self, meas: np.ndarray) -> np.ndarray:
         """Advance every observer by ``dt`` to the new sample ``meas`` and return the new loads ``(3, Ns)``.
 
@@ -364,12 +370,14 @@ class PlateControllerCore:
         return 1.0 if t >= T else 0.5 * (1.0 - math.cos(math.pi * t / T))
 
     # ------------------------------------------------------------------ diagnostics
+    @blas_single
     def modal_fields(self):
         """Each mode's estimated ModalFields (``eq:w1``) on its observer grid."""
         s, y = self._step.observer_states(), self._step.last_sample()
         return [md.observer.fields(state=s[k], u=np.concatenate([y[k], self._U[k]]))
                 for k, md in enumerate(self.modes)]
 
+    @blas_single
     def estimated_fields(self) -> np.ndarray:
         """Estimated ``w, alpha, beta`` at ``(x_i, y_j)``: shape ``(3, Nxf, Ns)``."""
         tr = self.transform
@@ -380,6 +388,7 @@ class PlateControllerCore:
         return np.stack([tr.synthesize_sine(coef[0]), tr.synthesize_sine(coef[1]),
                          tr.synthesize_cosine(coef[2])])
 
+    @blas_single
     def estimated_energy(self) -> float:
         """``Omega_a`` of the estimate (Corollary 1), by Parseval over the modes."""
         return plate_energy(self.modal_fields(), self.settings.params.L)

@@ -55,15 +55,11 @@ which the modal form evaluates in closed form.
 """
 from __future__ import annotations
 
-import contextlib
-import ctypes
-import functools
 import math
-import sys
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass, make_dataclass
-from typing import Iterator, Literal, Sequence
+from typing import Literal, Sequence
 
 import numpy as np
 import scipy.linalg as sla
@@ -77,6 +73,7 @@ from .initial import (
     paper_modal_initial_state,
     smooth_initial_fields,
 )
+from fmu_common.blas import blas_single, single_threaded_blas
 from fmu_common.parameters import ParameterError, PlateParameters, check_int, check_nonnegative
 from fmu_common.contract import EDGE_MEASUREMENTS
 
@@ -109,79 +106,6 @@ DEFAULT_BLOWUP_LIMIT = 1e10
 #: Largest accepted eigenvector condition number (Frobenius estimate) of a block;
 #: the modal stepper's relative error is about this times machine epsilon.
 MAX_EIGVEC_CONDITION = 1e8
-
-
-# =========================================================================== BLAS threads
-_BLAS_SETTERS: "list | None" = None
-
-
-def _openblas_thread_setters() -> list:
-    """``openblas_set_num_threads_local`` of every OpenBLAS loaded in this process.
-
-    numpy and scipy wheels each carry their own OpenBLAS. Linux only (reads
-    /proc/self/maps once); elsewhere, or for another BLAS, the list is empty.
-    """
-    global _BLAS_SETTERS
-    if _BLAS_SETTERS is None:
-        _BLAS_SETTERS = _find_openblas_thread_setters()
-    return _BLAS_SETTERS
-
-
-def _find_openblas_thread_setters() -> list:
-    if not sys.platform.startswith("linux"):
-        return []
-    setters = []
-    try:
-        with open("/proc/self/maps") as fh:
-            paths = {ln.split()[-1] for ln in fh if "openblas" in ln and ".so" in ln}
-        for path in sorted(paths):
-            lib = ctypes.CDLL(path)
-            fn = getattr(lib, "openblas_set_num_threads_local", None)
-            if fn is not None:
-                fn.restype = ctypes.c_int
-                fn.argtypes = [ctypes.c_int]
-                setters.append(fn)
-    except OSError:
-        return []
-    return setters
-
-
-@contextlib.contextmanager
-def _single_threaded_blas() -> Iterator[None]:
-    """Run the block with one BLAS thread in the calling thread only.
-
-    The blocks are small (a few hundred unknowns): multi-threaded OpenBLAS gains
-    nothing there and, on a loaded 2-core machine, was measured 10x slower for
-    the set-up and up to 300x slower for a step (threads waiting for a busy
-    core). The thread-local setting leaves the host's other threads alone.
-    """
-    setters = _openblas_thread_setters()
-    old = [fn(1) for fn in setters]
-    try:
-        yield
-    finally:
-        for fn, n in zip(setters, old):
-            fn(max(int(n), 1))
-
-
-def _blas_single(method):
-    """Decorator: run ``method`` with one BLAS thread in the calling thread (as
-    :func:`_single_threaded_blas`, without a generator: it wraps every step)."""
-
-    @functools.wraps(method)
-    def wrapper(*args, **kwargs):
-        setters = _BLAS_SETTERS if _BLAS_SETTERS is not None else _openblas_thread_setters()
-        if not setters:
-            return method(*args, **kwargs)
-        old = [fn(1) for fn in setters]
-        try:
-            return method(*args, **kwargs)
-        finally:
-            for fn, n in zip(setters, old):
-                if n != 1:
-                    fn(max(int(n), 1))
-
-    return wrapper
 
 
 # Decompositions are immutable and expensive, so instances with the same
@@ -750,7 +674,7 @@ class PlateModel:
                 _DECOMP_CACHE.move_to_end(key)
         if shared is None:
             before = set(vars(self))
-            with _single_threaded_blas():
+            with single_threaded_blas():
                 self._build()
             shared = {name: getattr(self, name) for name in set(vars(self)) - before}
             for value in shared.values():
@@ -1041,7 +965,7 @@ class PlateModel:
         """Zero displacement and velocity."""
         return PlateState(float(t0), np.zeros_like(self._lam))
 
-    @_blas_single
+    @blas_single
     def state_from_fields(
         self,
         w: np.ndarray,
@@ -1182,7 +1106,7 @@ class PlateModel:
         self._step_cache[dt] = (R, G_re)
         return R, G_re
 
-    @_blas_single
+    @blas_single
     def loads(self, U1: np.ndarray | None, U2: np.ndarray | None, U3: np.ndarray | None) -> np.ndarray | None:
         """Transformed boundary loads ``(n_blocks, 3)`` from station values (arrays of Ns).
 
@@ -1210,7 +1134,7 @@ class PlateModel:
         # one stacked product: U1, U2 on the sine space, U3 on the cosine space
         return np.matmul(self._T_load, U[:, :, None])[..., 0].T
 
-    @_blas_single
+    @blas_single
     def step(
         self,
         state: PlateState,
@@ -1288,14 +1212,14 @@ class PlateModel:
         at_stations = self._edge_station_map @ self._edge_traces(state)    # (3 Ns, 12)
         return np.take(at_stations, self._edge_gather) * self._edge_sign
 
-    @_blas_single
+    @blas_single
     def edge_measurements(self, state: PlateState) -> np.ndarray:
         """Both edges' measurements (15, Ns), in the controller's input order:
         :data:`fmu_common.contract.EDGE_MEASUREMENTS` at (0, y_j), then
         :data:`~fmu_common.contract.ACTUATED_EDGE_MEASUREMENTS` at (1, y_j)."""
         return self._edges(state)
 
-    @_blas_single
+    @blas_single
     def edge_output_arrays(self, state: PlateState) -> tuple[np.ndarray, np.ndarray]:
         """Free-edge and actuated-edge measurements, from one reconstruction of the edge traces.
 
@@ -1314,12 +1238,12 @@ class PlateModel:
         out = self._edges(state)
         return out[:9], out[9:]
 
-    @_blas_single
+    @blas_single
     def edge_output_array(self, state: PlateState) -> np.ndarray:
         """The free-edge measurements as an array (9, Ns) in :attr:`EdgeOutputs.NAMES` order."""
         return self._edges(state)[:9]
 
-    @_blas_single
+    @blas_single
     def actuated_edge_output_array(self, state: PlateState) -> np.ndarray:
         """The actuated-edge measurements as an array (6, Ns).
 
@@ -1333,7 +1257,7 @@ class PlateModel:
         """The free-edge measurements at the stations."""
         return EdgeOutputs(*self.edge_output_array(state))
 
-    @_blas_single
+    @blas_single
     def field_outputs(self, state: PlateState, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """w, alpha, beta at the points ``x`` (in [0, 1]) and the stations, each (len(x), Ns)."""
         x = np.atleast_1d(np.asarray(x, dtype=float))
@@ -1350,7 +1274,7 @@ class PlateModel:
         St, Ct = self._S_st.T, self._C_st.T
         return vals[:nxf] @ St, vals[nxf : 2 * nxf] @ St, vals[2 * nxf :] @ Ct
 
-    @_blas_single
+    @blas_single
     def energy(self, state: PlateState) -> float:
         """``Omega_a`` of Corollary 1 for the FE fields.
 
@@ -1362,7 +1286,7 @@ class PlateModel:
         X = self._physical(state).ravel()
         return float(X @ (self._gram_omega @ X))
 
-    @_blas_single
+    @blas_single
     def physical_energy(self, state: PlateState) -> float:
         """Kinetic plus strain energy ``1/2 v^T M v + 1/2 q^T K_cons q`` (w equation a/eps-scaled).
 
@@ -1373,13 +1297,13 @@ class PlateModel:
         X = self._physical(state).ravel()
         return float(X @ (self._gram_ham @ X))
 
-    @_blas_single
+    @blas_single
     def energies(self, state: PlateState) -> tuple[float, float]:
         """``(energy(state), physical_energy(state))`` from one reconstruction."""
         X = self._physical(state).ravel()
         return float(X @ (self._gram_omega @ X)), float(X @ (self._gram_ham @ X))
 
-    @_blas_single
+    @blas_single
     def nodal_fields(self, state: PlateState) -> NodalFields:
         """All nodal values, shape (Nx nodes, ny + 1) per field."""
         X = self._physical(state)

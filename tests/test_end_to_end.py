@@ -42,6 +42,7 @@ def test_collocated_loop_on_the_undamped_plate_falls_by_1e4(robust):
     assert E[-1] <= 1e-4 * E[0], f"E(10)/E(0) = {E[-1] / E[0]:.3g}"          # measured 9.7e-7
 
 
+@pytest.mark.slow
 def test_collocated_loop_decays_at_twice_delta(robust):
     """The energy rate on [3.5 sqrt(eps), 8] is 2 delta within 15 % (measured 2.01)."""
     fit = fit_decay_rate(robust.time, robust["energy"], t_start=T_FIT, t_end=8.0)

@@ -368,15 +368,14 @@ def test_build_fmu_rejects_imports_unavailable_at_run_time(tmp_path):
 _SCRIPTS = {spec.name: spec.script for spec in build_fmus.FMUS}
 
 
-@pytest.mark.skipif(not all(p.is_file() for p in _SCRIPTS.values()),
-                    reason="a slave script of the project is not written yet")
-@pytest.mark.slow
-def test_project_fmus_build_validate_connect_by_name_and_skip_rebuild(tmp_path, capsys):
+def test_project_fmus_build_validate_connect_by_name_and_skip_rebuild(project_fmus, capsys):
+    """The session's FMUs (built once by conftest.project_fmus): valid, connected by name, and
+    a second build into their folder is skipped."""
     from fmpy import read_model_description
     from fmpy.validation import validate_fmu
 
-    out = tmp_path / "dist"
-    fmus = build_fmus.build(out)
+    fmus = dict(project_fmus)
+    out = fmus["ElasticPlate"].parent
     assert set(fmus) == {"ElasticPlate", "PlateController"}
     bundles = {}
     for name, path in fmus.items():
@@ -391,7 +390,8 @@ def test_project_fmus_build_validate_connect_by_name_and_skip_rebuild(tmp_path, 
             assert f"resources/{_SCRIPTS[name].name}" in files
             assert not any("__pycache__" in f or f.endswith(".pyc") for f in files)
             bundles[name] = {f: zf.read(f) for f in files
-                             if f.startswith(("resources/fmu_plate/", "resources/fmu_controller/"))}
+                             if f.startswith(("resources/fmu_common/", "resources/fmu_plate/",
+                                              "resources/fmu_controller/"))}
         assert "resources/fmu_plate/__init__.py" in bundles[name]
         assert "resources/fmu_controller/__init__.py" in bundles[name]
     # identical bundled packages in both FMUs (they share sys.modules in one process)

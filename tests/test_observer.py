@@ -268,6 +268,7 @@ def test_collocated_observer_needs_the_x1_measurements(cache):
         _observer(1, cache).measurement(np.ones(3), np.ones(3), np.ones(3), 0.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [1, 3])
 @pytest.mark.parametrize("delta", [0.5, 1.0])
 def test_collocated_assigns_the_rate_on_finer_plants(n, delta, cache):

@@ -2,9 +2,13 @@
 
 ``tests/data/fmu_outputs_pin.npz`` holds every Real output of both FMUs after 150 steps
 of 1 ms of the closed loop from the paper's initial state, for the paper's design
-(``collocated = false``) and the robust design (the defaults); it was written by
-``python tests/data/make_fmu_outputs_pin.py`` on the tree of the speed change
-(commit b312d68). The kernel cache is a fresh folder, so the kernels are solved too.
+(``collocated = false``) and the robust design (the defaults), written by
+``python tests/data/make_fmu_outputs_pin.py``. It was first written on the tree of the
+speed change (commit b312d68) and held through the redesign; it was written once more
+when the controller's numerics were put on one BLAS thread like the plate's
+(``fmu_common.blas``: before, a dask cluster started in the same process changed the
+outputs by 1e-14), which moved them by at most 4e-14 (values of order 0.2). The kernel cache is a fresh folder,
+so the kernels are solved too.
 """
 from __future__ import annotations
 

@@ -26,12 +26,13 @@ def test_quick_start_has_two_commands_and_ci_runs_the_second():
 
 
 @pytest.mark.slow
-def test_quick_start_main_job_runs(tmp_path):
-    """The first command's job, shortened (the install is the test environment's own)."""
+def test_quick_start_main_job_runs(tmp_path, project_fmus):
+    """The first command's job, shortened (the install is the test environment's own; the
+    session's FMUs are up to date, so the job does not build them again)."""
     job = _quick_start()[0].split(" && ", 1)[1].split()
     assert job[:3] == ["python", "-m", "plate_studies.paper_scenario"]
     proc = subprocess.run([sys.executable, *job[1:], "--stop", "0.2", "--out", str(tmp_path / "paper"),
-                           "--fmu-dir", str(tmp_path / "dist")], cwd=REPO, capture_output=True, text=True,
+                           "--fmu-dir", str(project_fmus["ElasticPlate"].parent)], cwd=REPO, capture_output=True, text=True,
                           timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     for name in ("energy.png", "closed_w.png", "summary.json", "collocated.npz", "paper_design.npz"):

@@ -90,6 +90,7 @@ def test_a_failing_case_becomes_a_row(fmus):
     assert row["status"] == "error" and "delta1" in row["error"], row
 
 
+@pytest.mark.slow
 def test_unperturbed_loop_matches_the_master(fmus):
     """run_perturbed with clip limits never reached is the master's Gauss-Seidel loop."""
     base = Case("m", plant=PLANT, controller=CTRL, stop=0.3, options=CaseOptions(**OPTS, modes=1))
