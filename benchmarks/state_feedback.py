@@ -103,6 +103,25 @@ def convergence(params, dxs=(0.04, 0.02, 0.01)):
     return {"n": 1, "delta": [1.0, 2.0, 3.0], "rows": rows, "observed_order": orders}
 
 
+def print_table(cases: list[dict], conv: dict) -> None:
+    """The cases and the kernel convergence rows as text tables."""
+    print(f"{'n':>2} {'delta':>13} {'fitted':>26} {'max rel err':>11} {'sigma ratio':>11} {'res max':>8} "
+          f"{'res rms':>8} {'solve s':>7} {'load ms':>7} {'grid eig':>8}")
+    for c in cases:
+        print(f"{c['n']:>2} {str(tuple(c['delta'])):>13} {str(c['fitted']):>26} "
+              f"{max(abs(e) for e in c['rel_error']):>11.2e} {c['sigma_ratio']:>11.2e} "
+              f"{c['kernel_residual']:>8.1e} {c['kernel_residual_rms']:>8.1e} {c['solve_s']:>7.3f} "
+              f"{1e3 * c['cache_load_s']:>7.2f} {c['slowest_other_eig']:>8.3f}")
+    print("\nkernel convergence (n = 1, delta = (1, 2, 3))")
+    print(f"{'dx':>6} {'pde max':>9} {'pde rms':>9} {'Phi ODE':>9} {'gain diff':>10} {'solve s':>7}")
+    for r in conv["rows"]:
+        gd = r.get("gain_rel_diff_to_next")
+        gds = "-" if gd is None else f"{gd:.2e}"
+        print(f"{r['dx']:>6.3f} {r['pde_max']:>9.2e} {r['pde_rms']:>9.2e} {r['ode_Phi']:>9.2e} "
+              f"{gds:>10} {r['solve_s']:>7.3f}")
+    print("observed orders:", {k: [round(v, 2) for v in vals] for k, vals in conv["observed_order"].items()})
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json", action="store_true", help="print one JSON object")
@@ -122,24 +141,7 @@ def main(argv=None) -> int:
     conv = convergence(params)
     out = {"cases": cases, "convergence": conv,
            "settings": {"params": params.as_dict(), "fit_start": "1.2 sqrt(eps)", "fit_efolds": 2.5}}
-    if args.json:
-        print(json.dumps(out))
-        return 0
-    print(f"{'n':>2} {'delta':>13} {'fitted':>26} {'max rel err':>11} {'sigma ratio':>11} {'res max':>8} "
-          f"{'res rms':>8} {'solve s':>7} {'load ms':>7} {'grid eig':>8}")
-    for c in cases:
-        print(f"{c['n']:>2} {str(tuple(c['delta'])):>13} {str(c['fitted']):>26} "
-              f"{max(abs(e) for e in c['rel_error']):>11.2e} {c['sigma_ratio']:>11.2e} "
-              f"{c['kernel_residual']:>8.1e} {c['kernel_residual_rms']:>8.1e} {c['solve_s']:>7.3f} "
-              f"{1e3 * c['cache_load_s']:>7.2f} {c['slowest_other_eig']:>8.3f}")
-    print("\nkernel convergence (n = 1, delta = (1, 2, 3))")
-    print(f"{'dx':>6} {'pde max':>9} {'pde rms':>9} {'Phi ODE':>9} {'gain diff':>10} {'solve s':>7}")
-    for r in conv["rows"]:
-        gd = r.get("gain_rel_diff_to_next")
-        gds = "-" if gd is None else f"{gd:.2e}"
-        print(f"{r['dx']:>6.3f} {r['pde_max']:>9.2e} {r['pde_rms']:>9.2e} {r['ode_Phi']:>9.2e} "
-              f"{gds:>10} {r['solve_s']:>7.3f}")
-    print("observed orders:", {k: [round(v, 2) for v in vals] for k, vals in conv["observed_order"].items()})
+    print(json.dumps(out)) if args.json else print_table(cases, conv)
     return 0
 
 

@@ -975,24 +975,13 @@ def _raw(slave: Any, name: str) -> Callable[..., None]:
 
 
 # =========================================================================== the function
-def run_cosimulation(
-    plant_fmu: str | Path,
-    controller_fmu: str | Path,
-    start: float = 0.0,
-    stop: float = 10.0,
-    step: float = 1e-3,
-    plant_start_values: Mapping[str, Any] | None = None,
-    controller_start_values: Mapping[str, Any] | None = None,
-    record: Sequence[str] | None = None,
-    record_every: int = 1,
-    ordering: str = "gauss-seidel",
-    progress: bool | None = None,
-    exchange_hook: ExchangeHook | None = None,
-) -> CosimResult:
+def run_cosimulation(plant_fmu: str | Path, controller_fmu: str | Path, **options: Any) -> CosimResult:
     """Run two FMUs connected by name from ``start`` to ``stop`` with a fixed step.
 
-    Parameters are those of :class:`CoSimulation`. The instances are always
-    terminated and freed, also when the run fails.
+    ``options`` are :class:`CoSimulation`'s keyword arguments (``start``, ``stop``,
+    ``step``, ``plant_start_values``, ``controller_start_values``, ``record``,
+    ``record_every``, ``ordering``, ``progress``, ``exchange_hook``). The instances are
+    always terminated and freed, also when the run fails.
 
     Returns
     -------
@@ -1009,11 +998,7 @@ def run_cosimulation(
         FMI call (the message names the FMU, the time, the status and the FMU's
         last log messages).
     """
-    sim = CoSimulation(plant_fmu, controller_fmu, start=start, stop=stop, step=step,
-                       plant_start_values=plant_start_values,
-                       controller_start_values=controller_start_values, record=record,
-                       record_every=record_every, ordering=ordering, progress=progress,
-                       exchange_hook=exchange_hook)
+    sim = CoSimulation(plant_fmu, controller_fmu, **options)
     try:
         sim.open()
         sim.advance()

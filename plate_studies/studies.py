@@ -73,6 +73,21 @@ def _plt():
     return plt
 
 
+def _label(ax, xlabel: str, ylabel: str, title: str, legend: int | None = None, log_grid: bool = False) -> None:
+    """Axis labels, title, an optional legend (font size) and the light grid of every study plot."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    if legend is not None:
+        ax.legend(fontsize=legend)
+    ax.grid(alpha=0.3, which="both" if log_grid else "major")
+
+
+def _mode_rows(rows: list[dict], modes: list[int]) -> list[tuple[int, list[dict]]]:
+    """``(n, rows of mode n)`` for each mode, in the order of ``modes``."""
+    return [(n, [r for r in rows if r["n"] == n]) for n in modes]
+
+
 def _num(v: Any) -> float:
     try:
         return float(v)
@@ -217,11 +232,8 @@ def _plot_decay(rows: list[dict], stop: float, out: Path) -> None:
     top = max(r["designed_rate"] for r in rows)
     ax[0].plot([0, top], [0, top], "k--", lw=1, label="measured = designed")
     ax[0].axhline(0, color="gray", lw=0.5)
-    ax[0].set_xlabel("designed energy rate 2 min(delta, l_i/sqrt(.)) [1/s]")
-    ax[0].set_ylabel("measured energy decay rate [1/s]")
-    ax[0].set_title(f"Energy decay: early [{EARLY[0]:.2f}, {EARLY[1]:.2f}] s, late [{EARLY[1]:.2f}, {stop:g}] s")
-    ax[0].legend(fontsize=6)
-    ax[0].grid(alpha=0.3)
+    _label(ax[0], "designed energy rate 2 min(delta, l_i/sqrt(.)) [1/s]", "measured energy decay rate [1/s]",
+           f"Energy decay: early [{EARLY[0]:.2f}, {EARLY[1]:.2f}] s, late [{EARLY[1]:.2f}, {stop:g}] s", legend=6)
     sel = [r for r in rows if plain(r) and r["l"] == 5]
     for c, col in zip(("peak_U1", "peak_U2", "peak_U3"), ("C0", "C1", "C2")):
         ax[1].semilogy([r["delta"] for r in sel], [_num(r.get(c)) for r in sel], "o-", color=col, label=c[5:])
@@ -409,32 +421,23 @@ def _plot_flutter(rows: list[dict], plate_rows: list[dict], modes: Sequence[int]
     """``flutter.png``: open-loop growth, kernel accuracy, closed-loop abscissa against the flow speed."""
     plt = _plt()
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.3))
-    for n in modes:
-        sel = [r for r in rows if r["n"] == n]
+    for n, sel in _mode_rows(rows, modes):
         Us = [r["U"] for r in sel]
         ax[0].semilogy(Us, [max(_num(r["open_rate_fem"]), 1e-6) for r in sel], "o-", label=f"n = {n} (FEM)")
         ax[0].semilogy(Us, [max(_num(r["open_rate_riemann"]), 1e-6) for r in sel], "x", color=f"C{modes.index(n)}")
     if plate_rows:
         ax[0].semilogy([r["U"] for r in plate_rows], [max(_num(r["plate_abscissa"]), 1e-6) for r in plate_rows],
                        "k--", label="2-D plate (all modes)")
-    ax[0].set_xlabel("flow speed U [m/s] (Table 2: 1020)")
-    ax[0].set_ylabel("open-loop largest growth rate [1/s]")
-    ax[0].set_title("Open loop (x: Riemann modal model)")
-    ax[0].legend(fontsize=8)
-    ax[0].grid(alpha=0.3, which="both")
-    for n in modes:
-        sel = [r for r in rows if r["n"] == n]
+    _label(ax[0], "flow speed U [m/s] (Table 2: 1020)", "open-loop largest growth rate [1/s]",
+           "Open loop (x: Riemann modal model)", legend=8, log_grid=True)
+    for n, sel in _mode_rows(rows, modes):
         ax[1].semilogy([r["riemann_weight"] for r in sel], [_num(r["kernel_rel_residual"]) for r in sel], "o-",
                        label=f"n = {n}")
     ax[1].set_xscale("log")
     ax[1].axhline(1e-2, color="k", ls=":", lw=1)
-    ax[1].set_xlabel("Riemann weight exp(sqrt(eps) c1bar)")
-    ax[1].set_ylabel("kernel PDE residual / max |kernel|  (dx = 0.01)")
-    ax[1].set_title("Kernel accuracy")
-    ax[1].legend(fontsize=8)
-    ax[1].grid(alpha=0.3, which="both")
-    for n in modes:
-        sel = [r for r in rows if r["n"] == n]
+    _label(ax[1], "Riemann weight exp(sqrt(eps) c1bar)", "kernel PDE residual / max |kernel|  (dx = 0.01)",
+           "Kernel accuracy", legend=8, log_grid=True)
+    for n, sel in _mode_rows(rows, modes):
         ax[2].plot([r["U"] for r in sel], [_num(r["closed_rate_state_feedback"]) for r in sel], "o-",
                    label=f"state feedback, n = {n}")
         ax[2].plot([r["U"] for r in sel], [_num(r["closed_rate_output_feedback_matched"]) for r in sel], "s:",
@@ -445,11 +448,8 @@ def _plot_flutter(rows: list[dict], plate_rows: list[dict], modes: Sequence[int]
     if limit is not None:
         ax[2].axvline(limit, color="r", ls=":", lw=1, label=f"kernel limit U = {limit:g}")
     ax[2].set_ylim(-3.5, 2.0)
-    ax[2].set_xlabel("flow speed U [m/s]")
-    ax[2].set_ylabel("closed-loop spectral abscissa [1/s]")
-    ax[2].set_title(f"Closed loop, delta = {delta:g}, observer gains {l:g}")
-    ax[2].legend(fontsize=7)
-    ax[2].grid(alpha=0.3)
+    _label(ax[2], "flow speed U [m/s]", "closed-loop spectral abscissa [1/s]",
+           f"Closed loop, delta = {delta:g}, observer gains {l:g}", legend=7)
     fig.tight_layout()
     fig.savefig(out / "flutter.png", dpi=120)
     plt.close(fig)
@@ -697,16 +697,11 @@ def study_truncation(fmus: FmuBundle, out: Path, client: Any, quick: bool = Fals
         ax[0].semilogy(range(n_max + 1), ratios, "o" + style, label=r["name"], ms=4)
         ax[1].plot(range(n_max + 1), [_num(r.get(f"mode{n}_rate")) for n in range(n_max + 1)], "o" + style,
                    label=r["name"], ms=4)
-    ax[0].set_xlabel("Fourier mode n")
-    ax[0].set_ylabel(f"free-edge amplitude ratio a_n({stop:g}) / a_n(0)")
-    ax[0].set_title("What each mode does (controller acts on n <= N)")
-    ax[0].grid(alpha=0.3, which="both")
+    _label(ax[0], "Fourier mode n", f"free-edge amplitude ratio a_n({stop:g}) / a_n(0)",
+           "What each mode does (controller acts on n <= N)", log_grid=True)
     ax[0].legend(fontsize=6)
     ax[1].axhline(delta, color="k", ls="--", lw=1, label=f"delta = {delta:g}")
-    ax[1].set_xlabel("Fourier mode n")
-    ax[1].set_ylabel("fitted amplitude decay rate [1/s] (late window)")
-    ax[1].set_title("Per-mode decay rate")
-    ax[1].grid(alpha=0.3)
+    _label(ax[1], "Fourier mode n", "fitted amplitude decay rate [1/s] (late window)", "Per-mode decay rate")
     fig.tight_layout()
     fig.savefig(out / "truncation.png", dpi=120)
     plt.close(fig)
