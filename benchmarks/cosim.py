@@ -22,6 +22,7 @@ and the controller's initialization with an empty kernel cache, in a child proce
 Usage::
 
     python benchmarks/cosim.py [--json] [--observer-nx 50] [--stop 10] [--repeat 3] [--steps 3000]
+                               [--no-init] [--fmu-dir DIR]
 """
 from __future__ import annotations
 
@@ -65,7 +66,7 @@ def closed_loop_times(fmus: dict, observer_nx: int, stop: float, repeat: int) ->
         fmi.append(res.info["wall_time_s"])
         init_fmi.append(res.info["init_time_s"])
         ref = run_inprocess(settings=ControllerSettings(observer_nx=observer_nx), stop=stop, step=1e-3,
-                            record_every=1000)
+                            record_every=1000, record_final=True)
         inproc.append(ref.info["loop_s"])
         init_in.append(ref.info["init_s"])
         energies.append((float(res["energy"][-1]), float(ref.energy[-1])))
@@ -135,10 +136,12 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--steps", type=int, default=3000, help="steps of each exchange measurement")
     ap.add_argument("--no-init", action="store_true", help="skip the cold initialization (a child process)")
+    ap.add_argument("--fmu-dir", type=Path, default=None,
+                    help="use the FMUs in this folder (default: build them into dist/)")
     a = ap.parse_args(argv)
     from fmu_build import build
 
-    fmus = build(quiet=True)
+    fmus = build(a.fmu_dir, quiet=True) if a.fmu_dir is not None else build(quiet=True)
     res = {"stop": a.stop, "step": 1e-3, "observer_nx": a.observer_nx,
            **closed_loop_times(fmus, a.observer_nx, a.stop, a.repeat),
            **exchange_us(fmus, a.observer_nx, a.steps)}
