@@ -25,7 +25,6 @@ from fmpy.validation import validate_fmu
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import fmu_logging  # noqa: E402
-from conftest_plate import build_elastic_plate_fmu  # noqa: E402
 from fmu_instance import FmuInstance  # noqa: E402
 from fmu_common.contract import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS  # noqa: E402
 from fmu_plate.initial import IC_FILTER_CUTOFF  # noqa: E402
@@ -40,8 +39,8 @@ ACT = ACTUATED_EDGE_MEASUREMENTS
 
 
 @pytest.fixture(scope="module")
-def fmu_path(tmp_path_factory) -> Path:
-    return build_elastic_plate_fmu(tmp_path_factory.mktemp("plate_fmu"), stations=NS, field_rows=NXF)
+def fmu_path(project_fmus) -> Path:
+    return project_fmus["ElasticPlate"]      # built once per session (conftest), Ns = 37, Nxf = 5
 
 
 @pytest.fixture(scope="module")

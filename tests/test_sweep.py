@@ -14,7 +14,6 @@ import os
 import numpy as np
 import pytest
 
-from fmu_build import builder as build_fmus
 from cosim.master import run_cosimulation
 from plate_studies.sweep import (Case, CaseOptions, FmuBundle, _modal_amplitudes, case_metrics, read_csv,
                          run_case, run_perturbed, run_sweep, write_csv)
@@ -26,8 +25,8 @@ OPTS = dict(fit_start=0.1, record_interval=0.01)
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory) -> dict:
-    return build_fmus.build(tmp_path_factory.mktemp("sweep_fmus"))
+def fmus(project_fmus) -> dict:
+    return dict(project_fmus)       # built once per session (conftest)
 
 
 def _cases() -> list[Case]:
