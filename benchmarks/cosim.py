@@ -99,14 +99,14 @@ def exchange_us(fmus: dict, observer_nx: int, steps: int) -> dict:
     names_u = [f"U{c}[{j + 1}]" for c in (1, 2, 3) for j in range(ns)]
     rng = np.random.default_rng(0)
     out = {}
-    for label, ins, outs, params in (("plant", names_u, names_in, {}),
-                                     ("controller", names_in, names_u, {"observer_nx": observer_nx})):
-        s, vr = _slave(fmus["ElasticPlate" if label == "plant" else "PlateController"],
-                       "ElasticPlate" if label == "plant" else "PlateController")
+    for label, name, ins, outs, params in (("plant", "ElasticPlate", names_u, names_in, {}),
+                                           ("controller", "PlateController", names_in, names_u,
+                                            {"observer_nx": observer_nx})):
+        s, vr = _slave(fmus[name], name)
         s.instantiate()
         s.setupExperiment(startTime=0.0)
-        for name, value in params.items():
-            s.setInteger([vr[name]], [value])
+        for par, value in params.items():
+            s.setInteger([vr[par]], [value])
         s.enterInitializationMode()
         s.exitInitializationMode()
         vin, bin_, nin = _buffers([vr[n] for n in ins])

@@ -143,11 +143,8 @@ def _table(slave: Any) -> tuple[np.ndarray, np.ndarray]:
     return table
 
 
-def _variables(slave: Any, kind: str, vrs: Any) -> np.ndarray:
-    try:
-        v = np.array(vrs, dtype=np.int64).reshape(-1)
-    except (TypeError, ValueError, OverflowError):
-        raise HostError(f"value references {vrs!r} are not integers") from None
+def _variables(slave: Any, kind: str, v: np.ndarray) -> np.ndarray:
+    """``v`` (the int array of :func:`vr_index`) if every reference exists and has type ``kind``."""
     types, _ = _table(slave)
     if v.size == 0:
         return v
@@ -161,8 +158,8 @@ def _variables(slave: Any, kind: str, vrs: Any) -> np.ndarray:
     return v
 
 
-def _check_set(slave: Any, kind: str, vrs: Any, values: Any) -> None:
-    v = _variables(slave, kind, vrs)
+def _check_set(slave: Any, kind: str, v: np.ndarray, values: Any) -> None:
+    v = _variables(slave, kind, v)
     values = list(values)
     if len(values) != v.size:
         raise HostError(f"{len(values)} values for {v.size} value references")

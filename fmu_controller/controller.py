@@ -249,7 +249,7 @@ class PlateControllerCore:
 
     @property
     def realization(self):
-        """The running step (:class:`fmu_controller.realization.ModalStep` or ``DenseStep``)."""
+        """The running step (:class:`fmu_controller.realization.SchurStep` or ``DenseStep``)."""
         return self._step
 
     def get_state(self) -> dict:
@@ -333,9 +333,9 @@ class PlateControllerCore:
         The plant has held no load yet, so the first ``Y(1)`` is formed with zero loads.
         """
         y = self._modal(self._check(meas), np.zeros_like(self._U))
-        s = self._step.observer_states()
-        self._step.load(s, y)
+        self._step.set_sample(y)
         if self.settings.control_enabled:
+            s = self._step.observer_states()
             for k, md in enumerate(self.modes):
                 self._U[k] = md.Gs @ s[k] + md.Gy @ y[k]
             self._U *= self.ramp(0)

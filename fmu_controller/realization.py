@@ -7,19 +7,11 @@ Each mode ``k`` of the controller is the discrete LTI system of
     U+ = Gs s+ + Dp y + Dn y+                 (the law; Dp, Dn from the extrapolation)
 
 with ``y`` the last sample, ``y+`` the new one and ``U`` the load applied during
-the step. :class:`DenseStep` multiplies by the step matrix (``O(n^2)`` per mode).
-:class:`ModalStep` runs the same system in the eigenbasis of ``Phi``
-(``docs/speed.md``, section 2): with ``q = s - B1 y`` and ``q = V r``,
-
-    r+ = Lambda r + Vi [(Phi B1 + B0) y + BU U]
-    U+ = Re(Gs V r+) + (Gs B1 + Dn) y+ + Dp y
-
-which costs ``O(n (n_meas + 3))`` per mode, all modes in one batched product.
-Only one eigenvalue of each complex-conjugate pair is kept (``Phi`` is real):
-its partner's contribution is the complex conjugate, hence the weight 2.
-The eigenvector basis is ill-conditioned (condition 1e7 to 1e9 for 50 to 100
-cells); the loads it gives differ from the dense step's by at most the
-``tolerance`` checked at construction (``docs/speed.md`` gives the measurements).
+the step. :class:`DenseStep` multiplies by the step matrix, one dense product per
+mode (the reference). :class:`SchurStep` runs the same system in the real Schur
+basis of ``Phi``: one triangular product per mode, half the memory, and no loss to
+conditioning since the basis is orthogonal (``docs/speed.md``, section 2, which also
+gives the eigenbasis that was measured and rejected).
 """
 from __future__ import annotations
 
@@ -44,8 +36,8 @@ def _split(of) -> dict:
             "Dn": S[n:, n + m:n + 2 * m] - of.Gs @ S[:n, n + m:n + 2 * m]}
 
 
-class DenseStep:
-    """The dense propagators, one matrix-vector product per mode.
+class _Step:
+    """What both realizations share: the modes, their sizes and the state shape.
 
     Parameters
     ----------
@@ -55,13 +47,26 @@ class DenseStep:
         False: the observers run with the applied loads, no law is evaluated.
     """
 
-    kind = "dense"
-
     def __init__(self, feedbacks: list, control: bool = True) -> None:
         self.feedbacks = feedbacks
         self.control = bool(control)
         ob = feedbacks[0].observer
         self.n, self.m = ob.n_state, ob.n_meas
+
+    @property
+    def state_shape(self) -> tuple[int, int]:
+        """Shape of :meth:`get_state`: per mode the observer state (in the realization's
+        coordinates) and the last sample."""
+        return (len(self.feedbacks), self.n + self.m)
+
+
+class DenseStep(_Step):
+    """The dense propagators, one matrix-vector product per mode (parameters as :class:`_Step`)."""
+
+    kind = "dense"
+
+    def __init__(self, feedbacks: list, control: bool = True) -> None:
+        super().__init__(feedbacks, control)
         # [s, y_prev, y_new, U] per mode: the step matrix's input layout
         self._buf = np.zeros((len(feedbacks), self.n + 2 * self.m + 3))
 
@@ -69,6 +74,10 @@ class DenseStep:
     def load(self, s: np.ndarray, y: np.ndarray) -> None:
         """Set the observer states ``s`` ``(M, n)`` and the last sample ``y`` ``(M, m)``."""
         self._buf[:, :self.n] = s
+        self.set_sample(y)
+
+    def set_sample(self, y: np.ndarray) -> None:
+        """Replace the last sample ``y`` ``(M, m)``; the observer states stay as they are."""
         self._buf[:, self.n:self.n + self.m] = y
 
     def observer_states(self) -> np.ndarray:
@@ -84,10 +93,6 @@ class DenseStep:
 
     def set_state(self, x: np.ndarray) -> None:
         self._buf[:, :self.n + self.m] = x
-
-    @property
-    def state_shape(self) -> tuple[int, int]:
-        return (len(self.feedbacks), self.n + self.m)
 
     # ------------------------------------------------------------------ stepping
     def step(self, y_new: np.ndarray, U: np.ndarray) -> np.ndarray:
@@ -108,7 +113,7 @@ class DenseStep:
         return U_new
 
 
-class SchurStep(DenseStep):
+class SchurStep(_Step):
     """The same step in the real Schur basis of each mode's propagator (module docstring).
 
     ``Phi = Q T Q^T`` with ``Q`` orthogonal and ``T`` upper quasi-triangular. In the
@@ -127,7 +132,7 @@ class SchurStep(DenseStep):
     Parameters
     ----------
     feedbacks, control
-        As :class:`DenseStep`.
+        As :class:`_Step`.
     """
 
     kind = "schur"
@@ -166,6 +171,9 @@ class SchurStep(DenseStep):
         self._yp[:] = y
         self._w[:] = np.matmul(np.asarray(s, dtype=float)[:, None, :], self._Q)[:, 0]
 
+    def set_sample(self, y: np.ndarray) -> None:
+        self._yp[:] = y
+
     def observer_states(self) -> np.ndarray:
         return np.matmul(self._Q, self._w[..., None])[..., 0]
 
@@ -200,7 +208,7 @@ def _schur(Phi: np.ndarray, cache_dir) -> tuple[np.ndarray, np.ndarray]:
     return z["T"], z["Q"]
 
 
-def make_step(feedbacks: list, control: bool, kind: str) -> DenseStep:
+def make_step(feedbacks: list, control: bool, kind: str) -> DenseStep | SchurStep:
     """The realization ``kind`` ("schur" or "dense") of the modes' steps."""
     if kind == "schur":
         return SchurStep(feedbacks, control)

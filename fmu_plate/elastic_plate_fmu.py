@@ -93,8 +93,8 @@ BOOLEAN_PARAMETERS: dict[str, tuple[bool, str]] = {
                   "(docs/plate_initial_state.md); false keeps the sampled state (Boolean)"),
 }
 
-# value kinds of the real buffer (_ACT: actuated edge)
-_PAR, _IN, _EDGE, _ENERGY, _FIELD, _ACT = range(6)
+# value kinds of the real buffer (_EDGE: both edges' measurements, computed together)
+_PAR, _IN, _EDGE, _ENERGY, _FIELD = range(5)
 #: Most internal sub-steps one doStep may take: a host's huge step is refused, not run for hours.
 MAX_SUBSTEPS = 100_000
 
@@ -152,10 +152,9 @@ class ElasticPlate(Fmi2Slave):
                                initial=Fmi2Initial.exact), _IN, 0.0)
         out = dict(causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                    initial=Fmi2Initial.calculated)
-        for fams, kind in ((EDGE_MEASUREMENTS, _EDGE), (ACTUATED_EDGE_MEASUREMENTS, _ACT)):
-            for fam in fams:
-                for j in range(1, NS + 1):
-                    self._add(Real(f"{fam}[{j}]", description=EXCHANGED[fam].description(j, NS), **out), kind)
+        for fam in EDGE_MEASUREMENTS + ACTUATED_EDGE_MEASUREMENTS:   # PlateModel.edge_measurements order
+            for j in range(1, NS + 1):
+                self._add(Real(f"{fam}[{j}]", description=EXCHANGED[fam].description(j, NS), **out), _EDGE)
         self._add(Real("energy", description="Omega_a of Corollary 1: |w|_H1^2+|alpha|_H1^2+|beta|_H1^2"
                        "+|w_t|^2+|alpha_t|^2+|beta_t|^2 over the plate, H1 = L2 plus gradient "
                        "(dimensionless; not conserved by the dynamics)", **out), _ENERGY)
@@ -175,13 +174,11 @@ class ElasticPlate(Fmi2Slave):
         self._in_index = slice(int(self._in_vr[0]), int(self._in_vr[-1]) + 1)
         assert np.array_equal(self._in_vr, np.arange(self._in_index.start, self._in_index.stop))
         self._edge_vr = np.flatnonzero(self._kind_arr == _EDGE)
-        self._act_vr = np.flatnonzero(self._kind_arr == _ACT)
-        meas_vr = np.concatenate([self._edge_vr, self._act_vr])      # registered in this order
-        self._meas_index = slice(int(meas_vr[0]), int(meas_vr[-1]) + 1)
-        assert np.array_equal(meas_vr, np.arange(self._meas_index.start, self._meas_index.stop))
+        self._meas_index = slice(int(self._edge_vr[0]), int(self._edge_vr[-1]) + 1)
+        assert np.array_equal(self._edge_vr, np.arange(self._meas_index.start, self._meas_index.stop))
         self._energy_vr = np.flatnonzero(self._kind_arr == _ENERGY)
         self._field_vr = np.flatnonzero(self._kind_arr == _FIELD)
-        self._stale = {_EDGE: True, _ACT: True, _ENERGY: True, _FIELD: True}
+        self._stale = {_EDGE: True, _ENERGY: True, _FIELD: True}
         self._xf = xf
 
     # ------------------------------------------------------------------ registration
@@ -252,9 +249,8 @@ class ElasticPlate(Fmi2Slave):
         if model is None or state is None:
             self._buf[self._vr_of(kind)] = 0.0  # before initialization: nothing computed yet
             return
-        if kind in (_EDGE, _ACT):  # one product gives both edges (PlateModel.edge_measurements)
+        if kind == _EDGE:
             self._buf[self._meas_index] = model.edge_measurements(state).ravel()
-            self._stale[_EDGE] = self._stale[_ACT] = False
         elif kind == _ENERGY:
             self._buf[self._energy_vr] = model.energies(state)
         elif kind == _FIELD:
@@ -263,7 +259,7 @@ class ElasticPlate(Fmi2Slave):
         self._stale[kind] = False
 
     def _vr_of(self, kind: int) -> np.ndarray:
-        return {_EDGE: self._edge_vr, _ACT: self._act_vr, _ENERGY: self._energy_vr, _FIELD: self._field_vr}[kind]
+        return {_EDGE: self._edge_vr, _ENERGY: self._energy_vr, _FIELD: self._field_vr}[kind]
 
     def get_real(self, vrs: list[int]) -> list[float]:
         v, index, lo, hi = vr_index(self, "get_real", vrs)

@@ -870,15 +870,10 @@ class PlateModel:
             nodes = j * g.ny_per_station + np.arange(g.ny_per_station + 1)
             Iy[nodes, j] = 1.0 - r
             Iy[nodes, j + 1] = r
-        self._Iy = Iy
         My = self.ymat.M
         T_sin = S.T @ My @ Iy
         T_cos = Cc.T @ My @ Iy
-        self._T_sin, self._T_cos = T_sin[kidx], T_cos[kidx]
-        self._T_load = np.stack([self._T_sin, self._T_sin, self._T_cos])
-        if not self._all_blocks:
-            rest = np.setdiff1d(np.arange(ny + 1), kidx)
-            self._T_rest = np.concatenate([T_sin[rest], T_cos[rest]])
+        self._T_load = np.stack([T_sin[kidx], T_sin[kidx], T_cos[kidx]])   # U1, U2 sine; U3 cosine
 
     def _build_edge_maps(self) -> None:
         """Reconstruction rows of the edge traces (part of the shared decomposition).
@@ -1202,8 +1197,11 @@ class PlateModel:
         np.multiply(self._lam, state.z, out=Z[:, 1])
         return np.matmul(Z.view(float), self._C_edgeT).reshape(-1, 12)
 
-    def _edges(self, state: PlateState) -> np.ndarray:
-        """Both edges' measurements (15, Ns): the free edge's 9 rows, then the actuated edge's 6.
+    @blas_single
+    def edge_measurements(self, state: PlateState) -> np.ndarray:
+        """Both edges' measurements (15, Ns), in the controller's input order:
+        :data:`fmu_common.contract.EDGE_MEASUREMENTS` at (0, y_j), then
+        :data:`~fmu_common.contract.ACTUATED_EDGE_MEASUREMENTS` at (1, y_j).
 
         One product takes every trace to the stations in the sine space, the
         cosine space and (for alpha_y at x = 0) the cosine space after d/dy; a
@@ -1212,46 +1210,31 @@ class PlateModel:
         at_stations = self._edge_station_map @ self._edge_traces(state)    # (3 Ns, 12)
         return np.take(at_stations, self._edge_gather) * self._edge_sign
 
-    @blas_single
-    def edge_measurements(self, state: PlateState) -> np.ndarray:
-        """Both edges' measurements (15, Ns), in the controller's input order:
-        :data:`fmu_common.contract.EDGE_MEASUREMENTS` at (0, y_j), then
-        :data:`~fmu_common.contract.ACTUATED_EDGE_MEASUREMENTS` at (1, y_j)."""
-        return self._edges(state)
-
-    @blas_single
     def edge_output_arrays(self, state: PlateState) -> tuple[np.ndarray, np.ndarray]:
-        """Free-edge and actuated-edge measurements, from one reconstruction of the edge traces.
-
-        Bit-identical to :meth:`edge_output_array` and :meth:`actuated_edge_output_array`
-        (one product for both edges, whichever is asked for).
+        """Free-edge and actuated-edge measurements: :meth:`edge_measurements` split.
 
         Returns
         -------
         free : ndarray, (9, Ns)
-            At (0, y_j), in :data:`fmu_common.contract.EDGE_MEASUREMENTS` order
-            (as :meth:`edge_output_array`).
+            At (0, y_j), in :data:`fmu_common.contract.EDGE_MEASUREMENTS` order.
         actuated : ndarray, (6, Ns)
-            At (1, y_j), in :data:`fmu_common.contract.ACTUATED_EDGE_MEASUREMENTS`
-            order (as :meth:`actuated_edge_output_array`).
+            At (1, y_j), in :data:`fmu_common.contract.ACTUATED_EDGE_MEASUREMENTS` order.
         """
-        out = self._edges(state)
+        out = self.edge_measurements(state)
         return out[:9], out[9:]
 
-    @blas_single
     def edge_output_array(self, state: PlateState) -> np.ndarray:
         """The free-edge measurements as an array (9, Ns) in :attr:`EdgeOutputs.NAMES` order."""
-        return self._edges(state)[:9]
+        return self.edge_measurements(state)[:9]
 
-    @blas_single
     def actuated_edge_output_array(self, state: PlateState) -> np.ndarray:
         """The actuated-edge measurements as an array (6, Ns).
 
         w, w_t, alpha, alpha_t (sine space in y), beta, beta_t (cosine space) at
         (1, y_j), in :data:`fmu_common.contract.ACTUATED_EDGE_MEASUREMENTS` order
-        (the FMU's ``act_<name>[j]``). Both edges at once: :meth:`edge_output_arrays`.
+        (the FMU's ``act_<name>[j]``).
         """
-        return self._edges(state)[9:]
+        return self.edge_measurements(state)[9:]
 
     def edge_outputs(self, state: PlateState) -> EdgeOutputs:
         """The free-edge measurements at the stations."""
