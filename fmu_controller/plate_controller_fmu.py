@@ -104,10 +104,14 @@ class PlateController(Fmi2Slave):
             self.register_variable(Real(f"delta{i}", description=f"assigned decay rate delta{i} > 0 of x{i} "
                                         "= (w, alpha, beta)(t,0) of each mode in the target system [1/s]",
                                         **par))
-        root = ("sqrt(eps)", "sqrt(mu1)", "sqrt(mu2)")
+        root, x_part = ("sqrt(eps)", "sqrt(mu1)", "sqrt(mu2)"), ("w", "alpha", "beta")
         for i in (1, 2, 3):
-            self.register_variable(Real(f"l{i}", description=f"observer gain L{i} > 0; the estimate of x{i} "
-                                        f"converges like exp(-L{i} t/{root[i - 1]}) [1/s]", **par))
+            self.register_variable(Real(f"l{i}", description=f"observer gain L{i} > 0: the estimate of x{i} = "
+                                        f"{x_part[i - 1]}(t,0), which starts at 0 and "
+                                        "sets the estimated fields' level (w_hat, alpha_hat, beta_hat, energy_hat), "
+                                        f"converges to the measured x{i} like exp(-L{i} t/{root[i - 1]}); the loads do "
+                                        "not depend on it in either design (the law uses the measured x), so it does "
+                                        "not change the closed loop (docs/observer.md, section 8) [1/s]", **par))
         self.register_variable(Boolean("control_enabled", description="true: apply the output feedback; "
                                        "false: observer runs, loads are zero (open loop) [-]", **par))
         self.register_variable(Boolean("collocated", description="true: robust design that also reads the "

@@ -89,8 +89,11 @@ BOOLEAN_PARAMETERS: dict[str, tuple[bool, str]] = {
                   f"sin(pi y/L) + {SMOOTH_AMPLITUDE} sin(pi y/L), beta = -({SMOOTH_AMPLITUDE}/L) sin(pi x) "
                   "cos(pi y/L), zero velocities, times ic_scale, instead of the paper's (Boolean)"),
     "ic_filter": (_DEFAULT_IC.filter_cutoff is not None, f"remove from the initial state the eigenmodes whose "
-                  f"x-wavenumber exceeds {IC_FILTER_CUTOFF} pi nx x_order, which the grid does not resolve "
-                  "(docs/plate_initial_state.md); false keeps the sampled state (Boolean)"),
+                  f"x-wavenumber exceeds {IC_FILTER_CUTOFF} pi nx x_order (the grid's outlier branches, which "
+                  "it does not resolve; the top 27 % of the eigenmodes on the default grid): on the paper's "
+                  "state that is 0.8 % of the mechanical energy (Omega_a changes by 0.9 %); without it the "
+                  "closed loop stalls near 3e-4 E(0) on that content (docs/plate_initial_state.md, "
+                  "section 5); false keeps the raw sampled state (Boolean)"),
 }
 
 # value kinds of the real buffer (_EDGE: both edges' measurements, computed together)

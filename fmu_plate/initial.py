@@ -255,14 +255,16 @@ class InitialStateSpec:
         ``ic_filter``: if given, the eigenmodes whose x-wavenumber exceeds
         ``filter_cutoff * pi * nx * x_order`` are removed from the initial state
         (:meth:`fmu_plate.plate2d.PlateModel.filter_state`); None keeps the state
-        as sampled (the paper's, reproducible). In (0, 2].
+        as sampled (the paper's raw state, reproducible). In (0, 2]. The default,
+        :data:`IC_FILTER_CUTOFF`, is the state the grid resolves
+        (``docs/plate_initial_state.md``, section 5).
     values : ModalInitialValues, optional
         The paper state's per-mode values; ignored when ``smooth``.
     """
 
     scale: float = 1.0
     smooth: bool = False
-    filter_cutoff: float | None = None
+    filter_cutoff: float | None = IC_FILTER_CUTOFF
     values: ModalInitialValues | None = None
 
     def __post_init__(self) -> None:

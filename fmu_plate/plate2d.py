@@ -1054,9 +1054,10 @@ class PlateModel:
             (:func:`fmu_plate.initial.smooth_initial_fields`) instead.
         ic_filter : float, optional
             Remove the eigenmodes above ``ic_filter`` times :attr:`x_resolution`
-            (:meth:`filter_state`; :data:`fmu_plate.initial.IC_FILTER_CUTOFF` is the
-            measured choice). None (default) keeps the sampled state, so the
-            paper's state is reproduced. See ``docs/plate_initial_state.md``.
+            (:meth:`filter_state`). The default,
+            :data:`fmu_plate.initial.IC_FILTER_CUTOFF`, keeps what the grid resolves;
+            None keeps the sampled state, so the paper's raw state is reproduced.
+            See ``docs/plate_initial_state.md``, section 5.
         """
         spec = InitialStateSpec(scale=ic_scale, smooth=smooth, filter_cutoff=ic_filter, values=values)
         return self.initial_state_from_spec(spec, t0)

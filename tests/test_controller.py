@@ -1,4 +1,6 @@
 """The in-process controller: projection, loads, semantics of start/step, state, bad input."""
+import math
+
 import numpy as np
 import pytest
 
@@ -237,3 +239,35 @@ def test_soft_start_ramps_the_loads_and_ends():
     assert np.abs(c.step(m * 1e-2)).max() > 0.0
     paper = PlateControllerCore(ControllerSettings(**FAST, collocated=False, load_ramp=0.005), dt=1e-3)
     assert paper.ramp(0) == 1.0                        # the paper's design ignores it
+
+
+@pytest.mark.parametrize("collocated", [False, True], ids=["paper", "collocated"])
+def test_observer_gains_act_on_the_estimate_only(collocated):
+    """docs/observer.md, section 8: l1..l3 set how fast the estimated free-edge state Xh (which starts at
+    0) reaches the measured X, exp(-L_i t/sqrt(.)), and do not change the loads in either design."""
+    from pathlib import Path
+
+    samples = np.load(Path(__file__).parent / "data" / "paper_design_reference.npz")["samples"]
+    if collocated:  # the actuated-edge inputs, at rest
+        samples = np.concatenate([samples, np.zeros((samples.shape[0], 6, samples.shape[2]))], axis=1)
+    p = PlateParameters()
+    loads, errors = {}, {}
+    for l in (5.0, 20.0):
+        core = PlateControllerCore(ControllerSettings(N=3, observer_nx=25, kernel_dx=0.02, delta=(2.0, 2.0, 2.0),
+                                                      l=(l, l, l), collocated=collocated), dt=1e-3)
+        out, err = [core.start(samples[0])], []
+        for m in samples[1:]:
+            out.append(core.step(m))
+            f = core.estimated_fields()  # (w, alpha, beta) x rows x stations; row 0 is x = 0
+            err.append([np.abs(f[k, 0] - m[row]).max() for k, row in enumerate((0, 3, 6))])
+        loads[l], errors[l] = np.array(out), np.array(err)
+    # the same process, the same inputs: the gains do not reach the loads at all
+    np.testing.assert_array_equal(loads[5.0], loads[20.0])
+    assert np.abs(loads[5.0]).max() > 1e-3  # not a comparison of zeros
+    t = np.arange(1, samples.shape[0]) * 1e-3
+    fit = t >= 0.02
+    for l in (5.0, 20.0):
+        for k, inertia in enumerate((p.eps, p.mu1, p.mu2)):
+            rate = -np.polyfit(t[fit], np.log(errors[l][fit, k]), 1)[0]
+            # measured: 5 to 6 digits; 1e-3 leaves room for the kernel grid and the machine
+            np.testing.assert_allclose(rate, l / math.sqrt(inertia), rtol=1e-3)

@@ -112,10 +112,10 @@ def test_variables_follow_the_contract(fmu_path, md):
         assert float(v.start) == value
     for name in ("nx", "x_order", "ny_per_station"):
         assert (by_name[name].causality, by_name[name].type) == ("parameter", "Integer")
-    for name in ("ic_smooth", "ic_filter"):
+    for name, start in (("ic_smooth", "false"), ("ic_filter", "true")):  # the grid-resolved state by default
         v = by_name[name]
         assert (v.causality, v.variability, v.initial, v.type, v.start) == ("parameter", "fixed", "exact",
-                                                                             "Boolean", "false")
+                                                                             "Boolean", start)
     assert md.coSimulation.modelIdentifier == "ElasticPlate"
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
     # every ScalarVariable declares causality, variability and initial, and says what it is
@@ -339,9 +339,9 @@ def test_ic_smooth_and_ic_filter_select_the_initial_state(md, unzipped):
     grid = PlateGrid(stations=NS, **SMALL)
     model = PlateModel(PlateParameters(), grid)
     cases = {
-        "paper": ({}, model.initial_state()),
+        "paper": ({"ic_filter": False}, model.initial_state(ic_filter=None)),
         "smooth": ({"ic_smooth": True, "ic_scale": 2.0}, model.initial_state(2.0, smooth=True)),
-        "filtered": ({"ic_filter": True}, model.initial_state(ic_filter=IC_FILTER_CUTOFF)),
+        "filtered": ({}, model.initial_state(ic_filter=IC_FILTER_CUTOFF)),  # the default
     }
     energies = {}
     for label, (start, state) in cases.items():

@@ -150,12 +150,13 @@ def test_modal_stepper_equals_newmark_with_sparse_lu():
     # independent piecewise-linear interpolation of the station values
     u_nodal = np.concatenate([np.interp(y, model.stations, U) for U in (U1, U2, U3)])
     q, v, _ = newmark_reference(ref, q0, v0, 1e-3, 300, u=u_nodal)
-    state = model.advance(model.initial_state(), 1e-3, 300, U1, U2, U3)
+    raw = model.initial_state(ic_filter=None)  # the sampled fields, as the reference's
+    state = model.advance(raw, 1e-3, 300, U1, U2, U3)
     qm, vm = nodal_vectors(model, model.nodal_fields(state))
     np.testing.assert_allclose(qm, q, rtol=0, atol=1e-10 * np.abs(q).max())
     np.testing.assert_allclose(vm, v, rtol=0, atol=1e-9 * np.abs(v).max())
     # 300 sub-steps of one 0.3 s communication step, in closed form, are the same
-    big = PlateModel(params, grid, damping=0.01, dt_max=1e-3).step(model.initial_state(), 0.3, U1, U2, U3)
+    big = PlateModel(params, grid, damping=0.01, dt_max=1e-3).step(raw, 0.3, U1, U2, U3)
     np.testing.assert_allclose(big.z, state.z, rtol=0, atol=1e-12 * np.abs(state.z).max())
 
 
@@ -267,7 +268,7 @@ def test_edge_outputs_and_free_edge_conditions():
 def test_projection_recovers_the_paper_modes():
     grid = PlateGrid(nx=4, x_order=4, ny_per_station=1, stations=37)
     model = PlateModel(PAPER, grid)
-    amps = model.project_modes(model.initial_state(ic_scale=2.0), n_max=4)
+    amps = model.project_modes(model.initial_state(ic_scale=2.0, ic_filter=None), n_max=4)
     prof = paper_modal_initial_state(PAPER, 1, model.x_nodes, scale=2.0)
     for i, n in enumerate(amps.n_sine):
         expect = prof.w if n <= 3 else 0.0 * prof.w
@@ -276,7 +277,7 @@ def test_projection_recovers_the_paper_modes():
         np.testing.assert_allclose(amps.alpha[i], prof.alpha if n <= 3 else 0.0, atol=1e-14)
     for i, n in enumerate(amps.n_cos):
         np.testing.assert_allclose(amps.beta[i], prof.beta if n <= 3 else 0.0, atol=1e-14)
-    exact = model.project_modes(model.initial_state(), n_max=3, quadrature="exact")
+    exact = model.project_modes(model.initial_state(ic_filter=None), n_max=3, quadrature="exact")
     theta = np.pi * np.arange(1, 4) / grid.ny  # sinc^2 factor of the piecewise-linear interpolant
     factor = (np.sin(theta / 2) / (theta / 2)) ** 2
     np.testing.assert_allclose(exact.w[:, 0], factor * prof.w[0] / 2.0, rtol=1e-10)
@@ -449,7 +450,7 @@ def test_filter_leaves_the_resolved_modes_exactly_unchanged():
     """Decoupled modes: with loads and flow, the kept coordinates evolve as without the filter."""
     grid = PlateGrid(nx=3, x_order=4, ny_per_station=1, stations=9)
     model = PlateModel(PAPER.replace(theta=0.3), grid)
-    raw, filt = model.initial_state(), model.initial_state(ic_filter=IC_FILTER_CUTOFF)
+    raw, filt = model.initial_state(ic_filter=None), model.initial_state(ic_filter=IC_FILTER_CUTOFF)
     keep = model.resolved_modes(IC_FILTER_CUTOFF)
     assert 0 < (~keep & (np.abs(raw.z) > 0)).sum() and not np.any(filt.z[~keep])
     np.testing.assert_array_equal(filt.z[keep], raw.z[keep])
@@ -467,7 +468,7 @@ def test_paper_state_unresolved_share_and_smooth_state_has_none():
     above = ~model.resolved_modes(IC_FILTER_CUTOFF)
     share = {}
     for name, smooth in (("paper", False), ("smooth", True)):
-        state = model.initial_state(smooth=smooth)
+        state = model.initial_state(smooth=smooth, ic_filter=None)
         share[name] = [model.energy(PlateState(0.0, np.where(m, state.z, 0.0))) / model.energy(state)
                        for m in (top30, above)]
     np.testing.assert_allclose(share["paper"], [2.28e-3, 9.02e-3], rtol=0.01, atol=0)
