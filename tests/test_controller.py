@@ -181,14 +181,19 @@ def test_bad_design_model_is_refused():
 
 
 def test_paper_design_reproduces_the_pinned_outputs():
-    """collocated=False is the paper's design as it was before the collocated variant: bit for bit.
+    """collocated=False is the paper's design as it was before the collocated variant.
 
     The reference was computed by ``tests/data/make_paper_design_reference.py`` on the tree
     before the variant existed (docstring there), with the dense propagators, which
     ``step_realization="dense"`` still runs (the Schur step agrees to rounding:
-    ``test_schur_step_equals_the_dense_step``).
+    ``test_schur_step_equals_the_dense_step``). It was written on another machine: per
+    family (U1, U2, U3, w_hat, alpha_hat, beta_hat, energy_hat) within the bound of
+    :mod:`pin_compare`; here the loads differ from it by 1.4e-17 (values 5.9e-2), as the
+    tree that wrote it does on this machine (``docs/reproducibility.md``, section 2).
     """
     from pathlib import Path
+
+    from pin_compare import assert_close_by_family
 
     ref = np.load(Path(__file__).parent / "data" / "paper_design_reference.npz")
     core = PlateControllerCore(ControllerSettings(N=3, observer_nx=25, kernel_dx=0.02, delta=(2.0, 2.0, 2.0),
@@ -196,9 +201,13 @@ def test_paper_design_reproduces_the_pinned_outputs():
                                                   step_realization="dense"), dt=1e-3)
     samples = ref["samples"]
     loads = np.array([core.start(samples[0])] + [core.step(m) for m in samples[1:]])
-    np.testing.assert_array_equal(loads, ref["loads"])
-    np.testing.assert_array_equal(core.estimated_fields(), ref["fields"])
-    assert core.estimated_energy() == float(ref["energy_hat"])
+
+    def families(loads: np.ndarray, fields: np.ndarray, energy: float) -> dict:
+        return {"U1": loads[:, 0], "U2": loads[:, 1], "U3": loads[:, 2], "w_hat": fields[0],
+                "alpha_hat": fields[1], "beta_hat": fields[2], "energy_hat": energy}
+
+    assert_close_by_family(families(loads, core.estimated_fields(), core.estimated_energy()),
+                           families(ref["loads"], ref["fields"], float(ref["energy_hat"])))
     assert np.abs(loads).max() > 1e-2          # not a comparison of zeros
 
 
