@@ -13,7 +13,8 @@ can be replayed with ``--seeds``.
 Sequences run in batches, each batch in its own Python process. After each
 sequence the same process creates a fresh instance and runs the reference run
 (fixed start values and inputs, 20 steps, every Real output); its outputs must hash
-to the reference of a process that ran no sequence. Reported (JSON on stdout):
+to the reference run of the same process before its first sequence (bit for bit holds
+within one process; another process may round differently, docs/reproducibility.md). Reported (JSON on stdout):
 sequences run, crashes (a process killed by a signal, a nonzero exit or a
 timeout, with the seed it was running), calls that returned no FMI status, calls
 by status, fatal statuses, and reference mismatches.
@@ -306,15 +307,13 @@ def fuzz(fmus: dict[str, Path], sequences: int = 1000, batch: int = 25, seeds: S
                               "reference_mismatches": [], "calls_by_status": Counter(), "per_fmu": {}}
     for name, fmu in fmus.items():
         todo = list(seeds) if seeds is not None else list(range(sequences // len(fmus)))
-        reference = None
+        references = []
         while todo:
             chunk, todo = todo[:batch], todo[batch:]
             records, crash = _batch(Path(fmu), chunk, timeout)
-            refs = [r["reference"] for r in records if "reference" in r]
-            if refs:
-                reference = reference or refs[0]
-                if refs[0] != reference:
-                    report["reference_mismatches"].append({"fmu": name, "seed": None})
+            # the child's own reference, run before its first sequence
+            reference = next((r["reference"] for r in records if "reference" in r), None)
+            references.append(reference)
             done = [r for r in records if "seed" in r]
             for r in done:
                 report["sequences"] += 1
@@ -328,7 +327,7 @@ def fuzz(fmus: dict[str, Path], sequences: int = 1000, batch: int = 25, seeds: S
                 # go on after the sequence that crashed (or after the batch if it died before any)
                 rest = chunk[chunk.index(hit) + 1:] if hit in chunk else []
                 todo = rest + todo
-        report["per_fmu"][name] = {"reference_sha256": reference}
+        report["per_fmu"][name] = {"reference_sha256": sorted(set(references) - {None})}
     report["no_status_calls"] = report["calls_by_status"].get("none", 0)
     report["fatal"] = report["calls_by_status"].get("4", 0)
     report["calls_by_status"] = dict(sorted(report["calls_by_status"].items()))

@@ -128,14 +128,16 @@ def describe(fmu: str | Path, collapse: bool = True) -> str:
     return "\n".join(lines) + "\n"
 
 
-def update_between_markers(document: str, generated: str) -> str:
-    """Replace the lines between the BEGIN/END GENERATED INTERFACES markers of ``document``."""
+def update_between_markers(document: str, generated: str, begin_mark: str = BEGIN_MARK,
+                           end_mark: str = END_MARK) -> str:
+    """Replace the lines between the ``begin_mark``/``end_mark`` lines of ``document``
+    (default: the BEGIN/END GENERATED INTERFACES markers)."""
     lines = document.splitlines(keepends=True)
     try:
-        begin = next(i for i, ln in enumerate(lines) if ln.startswith(BEGIN_MARK))
-        end = next(i for i, ln in enumerate(lines) if i > begin and ln.startswith(END_MARK))
+        begin = next(i for i, ln in enumerate(lines) if ln.startswith(begin_mark))
+        end = next(i for i, ln in enumerate(lines) if i > begin and ln.startswith(end_mark))
     except StopIteration:
-        raise ValueError(f"no {BEGIN_MARK} ... {END_MARK} block found") from None
+        raise ValueError(f"no {begin_mark} ... {end_mark} block found") from None
     return "".join(lines[: begin + 1]) + "\n" + generated.rstrip("\n") + "\n\n" + "".join(lines[end:])
 
 

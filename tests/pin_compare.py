@@ -19,6 +19,8 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from cosim.results import split_indexed
+
 __all__ = ["RTOL", "SCALE_FLOOR", "assert_close_by_family", "by_family", "family"]
 
 #: Bound relative to a family's largest value (docs/reproducibility.md, section 2).
@@ -29,7 +31,8 @@ SCALE_FLOOR = 1e-2
 
 def family(name: str) -> str:
     """The family of a variable name: the name without its index, ``"U1[3]"`` -> ``"U1"``."""
-    return name.split("[", 1)[0]
+    indexed = split_indexed(name)
+    return name if indexed is None else indexed[0]
 
 
 def by_family(names: Sequence[str], values: np.ndarray) -> dict[str, np.ndarray]:

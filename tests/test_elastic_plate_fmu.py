@@ -135,13 +135,15 @@ def test_simulate_fmu_in_a_fresh_process(fmu_path, tmp_path):
     work.mkdir()
     shutil.copy2(fmu_path, work / "ElasticPlate.fmu")
     script = textwrap.dedent("""
-        import json, sys
-        from fmpy import simulate_fmu
-        r = simulate_fmu("ElasticPlate.fmu", stop_time=0.05, step_size=1e-3, output_interval=1e-3,
+        import json, shutil, sys
+        from fmpy import extract, simulate_fmu
+        unzipped = extract("ElasticPlate.fmu")
+        r = simulate_fmu(unzipped, stop_time=0.05, step_size=1e-3, output_interval=1e-3,
                          output=["w[10]", "beta_x[10]", "energy_physical"])
         mods = {m: getattr(sys.modules[m], "__file__", "") for m in ("fmu_plate", "elastic_plate_fmu")}
-        print(json.dumps({"t": r["time"].tolist(), "w": r["w[10]"].tolist(),
-                          "bx": r["beta_x[10]"].tolist(), "e": r["energy_physical"].tolist(), "mods": mods}))
+        print(json.dumps({"t": r["time"].tolist(), "w": r["w[10]"].tolist(), "bx": r["beta_x[10]"].tolist(),
+                          "e": r["energy_physical"].tolist(), "mods": mods, "unzipped": str(unzipped)}))
+        shutil.rmtree(unzipped, ignore_errors=True)
     """)
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     proc = subprocess.run([sys.executable, "-c", script], cwd=work, env=env, capture_output=True, text=True,
@@ -150,8 +152,8 @@ def test_simulate_fmu_in_a_fresh_process(fmu_path, tmp_path):
     assert sorted(os.listdir(work)) == ["ElasticPlate.fmu"]
     res = json.loads(proc.stdout.strip().splitlines()[-1])
     assert len(res["t"]) == 51 and res["t"][-1] == pytest.approx(0.05)
-    for path in res["mods"].values():  # the bundled code ran, not the source tree
-        assert "/work/main" not in path and path.endswith(".py")
+    for path in res["mods"].values():  # the FMU's bundled code ran, not a source tree or an installed copy
+        assert Path(path).resolve().is_relative_to(Path(res["unzipped"]).resolve() / "resources"), path
     # w at (0, L/4) from the paper's state: 0.01 (sin(pi/4) + sin(pi/2) + sin(3 pi/4))
     assert res["w"][0] == pytest.approx(0.01 * (1 + math.sqrt(2)), abs=1e-12)
     assert np.all(np.isfinite(res["w"])) and np.all(np.isfinite(res["bx"]))

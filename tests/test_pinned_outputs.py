@@ -24,7 +24,7 @@ import pytest
 from fmpy import read_model_description
 
 from cosim.master import run_cosimulation
-from pin_compare import assert_close_by_family, by_family
+from pin_compare import SCALE_FLOOR, assert_close_by_family, by_family, family
 
 PIN = Path(__file__).parent / "data" / "fmu_outputs_pin.npz"
 GENERATOR = "python tests/data/make_fmu_outputs_pin.py"
@@ -77,10 +77,10 @@ def test_the_family_bound_is_not_vacuous():
     assert np.all(families["alpha_x"] == 0.0) and 0 < np.abs(families["U1"]).max() < 1e-2
     assert_close_by_family(by_family(names, values + 9.2e-14), families)
     for name in ("alpha_x[5]", "U1[19]", "beta_t[1]"):
-        scale = max(np.abs(families[name.split("[")[0]]).max(), 1e-2)
+        scale = max(np.abs(families[family(name)]).max(), SCALE_FLOOR)
         moved = values.copy()
         moved[-1, names.index(name)] += 1e-8 * scale
-        with pytest.raises(AssertionError, match=f"family {name.split('[')[0]}:"):
+        with pytest.raises(AssertionError, match=f"family {family(name)}:"):
             assert_close_by_family(by_family(names, moved), families)
 
 
