@@ -14,8 +14,8 @@ Sequences run in batches, each batch in its own Python process. After each
 sequence the same process creates a fresh instance and runs the reference run
 (fixed start values and inputs, 20 steps, every Real output); its outputs must hash
 to the reference run of the same process before its first sequence (bit for bit holds
-within one process; another process may round differently, docs/reproducibility.md). Reported (JSON on stdout):
-sequences run, crashes (a process killed by a signal, a nonzero exit or a
+within one process; another process may round differently, docs/reproducibility.md).
+Reported (JSON on stdout): sequences run, crashes (a process killed by a signal, a nonzero exit or a
 timeout, with the seed it was running), calls that returned no FMI status, calls
 by status, fatal statuses, and reference mismatches.
 

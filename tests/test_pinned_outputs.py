@@ -5,7 +5,9 @@ of 1 ms of the closed loop from the paper's initial state, for the paper's desig
 (``collocated = false``) and the robust design (the defaults), and the parameter start
 values (defaults) of both FMUs it was written with. ``python tests/data/make_fmu_outputs_pin.py``
 writes it; a change of a default changes the outputs on purpose and rewrites the pin
-(:func:`test_pin_was_written_with_the_current_defaults` says so first).
+(:func:`test_pin_was_written_with_the_current_defaults` says so first). It was last
+written on the tree of commit 0567655, to record the defaults; that moved the outputs of
+the previous pin (commit f5b7d07, another machine) by at most 9.2e-14.
 
 Another machine's BLAS rounds differently, so the stored outputs are compared per family
 within ``1e-9 x max(max|ref|, 1e-2)`` (:mod:`pin_compare`; the differences measured
