@@ -9,6 +9,8 @@ Inputs: the free-edge station values of the modal plant (open loop, the paper's
 initial state, 60 cells per mode), 100 steps of 1 ms.
 """
 import sys, numpy as np
+from pathlib import Path
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # this tree's packages, not an installed copy
 from fmu_controller.controller import ControllerSettings, PlateControllerCore
 from verification.modal_sim import RiemannPlant, paper_initial_state
 from fmu_controller.projection import StationTransform
