@@ -13,7 +13,8 @@ Two sweeps, both on dask (``plate_studies.sweep``: a local cluster of ``--worker
   and delta = 1 with the Jacobi ordering, with the plate's ``nx = 16``, and with the
   design's theta and xi 10 % high and 10 % low. The energy rate is fitted on Omega_a over
   [3.5 sqrt(eps), 8] s (``plate_studies.paper_scenario.FIT_END``); the designed energy rate is
-  ``2 min(delta, l_i lambda_i)`` (:func:`plate_studies.paper_scenario.designed_energy_rate`).
+  ``2 min(delta_i)`` (:func:`plate_studies.paper_scenario.designed_energy_rate`; the observer
+  gains set no cap, docs/main_job.md).
 
 Usage::
 
@@ -73,7 +74,7 @@ def plate_cases(quick: bool = False) -> list[Case]:
         labels = {"mode": mode, "delta": delta, "observer_nx": observer_nx, "plate_nx": plate_nx,
                   "ordering": ordering, "design_error": design_error, "ic_smooth": ic_smooth,
                   "ic_filter": ic_filter,
-                  "designed_energy_rate": designed_energy_rate(PAPER, (delta,) * 3, (L_GAIN,) * 3)}
+                  "designed_energy_rate": designed_energy_rate((delta,) * 3)}
         return Case(name, plant=plant, controller=ctrl, stop=10.0, step=1e-3, labels=labels,
                     options=CaseOptions(fit_start=T_FIT, fit_end=FIT_END, ordering=ordering, record_interval=0.05))
 

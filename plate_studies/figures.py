@@ -113,25 +113,26 @@ def energy(curves: Sequence[tuple[str, np.ndarray, np.ndarray]], fits: Sequence[
 
     Parameters
     ----------
-    curves : (label, t, E) triples.
+    curves : (label, t, E) triples; each label names its energy (Omega_a or mechanical).
     fits : (label, fit, E at fit.t_start) -- drawn over the fit window.
     designed : (label, rate, t0, E0) -- a line ``E0 exp(-rate (t - t0))``.
     """
-    fig, ax = plt.subplots(figsize=(8, 4.5), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(11, 4.8), constrained_layout=True)
+    t_last = max(float(t[-1]) for _, t, _ in curves)
     for label, t, E in curves:
         ax.semilogy(t, E, label=label)
     for label, fit, E0 in fits:
         tt = np.array([fit.t_start, fit.t_end])
         ax.semilogy(tt, E0 * np.exp(-fit.rate * (tt - fit.t_start)), "k--", lw=2,
-                    label=f"{label}: fitted rate {fit.rate:.2f} /s")
+                    label=f"{label}: fitted rate {fit.rate:.3g} /s")
     for label, rate, t0, E0 in designed:
-        tt = np.array([t0, t0 + 12.0 / max(rate, 1e-9)])
+        tt = np.array([t0, min(t0 + 12.0 / max(rate, 1e-9), t_last)])
         ax.semilogy(tt, E0 * np.exp(-rate * (tt - t0)), ":", color="tab:red", lw=2,
                     label=f"{label}: designed rate {rate:.2f} /s")
     ax.set_xlabel("t [s]")
-    ax.set_ylabel(r"energy $\Omega_a$")
+    ax.set_ylabel(r"energy ($\Omega_a$ or mechanical, as labelled)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.set_title(title)
     fig.savefig(path, dpi=110)
     plt.close(fig)

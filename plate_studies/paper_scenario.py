@@ -1,21 +1,27 @@
-"""The paper's closed loop through both FMUs, with its figures.
+"""The paper's closed loop through both FMUs, with its figures and a short table.
 
 ``python -m plate_studies.paper_scenario`` builds ``dist/ElasticPlate.fmu`` and
-``dist/PlateController.fmu`` (if they are not up to date) and runs four loops on the
-paper's undamped plate from the paper's initial state:
+``dist/PlateController.fmu`` (if they are not up to date) and runs, on the paper's
+undamped plate, 10 s at a 1 ms communication step with :mod:`cosim.master`
+(:data:`RUNS`, ``docs/main_job.md``):
 
-* the open loop: ``control_enabled = false`` (the observer runs, the loads are zero);
-* the paper's design (``collocated = false``) at the paper's gains, ``delta = 5``,
-  observer gains ``5``;
-* the collocated design (``docs/collocated.md``, the default) at the paper's gains;
-* the collocated design at ``delta = 1``, and the same from the paper's state without its
-  part the plate grid does not resolve (the plate's ``ic_filter = true``,
-  ``docs/plate_initial_state.md``);
+* ``collocated``: the collocated design (``docs/collocated.md``, the default) at the
+  paper's gains ``delta = l = 5`` from the paper's state filtered to what the plate grid
+  resolves (``ic_filter = true``, ``docs/plate_initial_state.md``): the default run, the
+  one the figures show;
+* ``collocated_delta1``: the same at ``delta = 1``;
+* ``collocated_raw``: the default run from the raw paper state (``ic_filter = false``),
+  whose grid-scale floor stays visible;
+* ``paper_design``: the paper's design (``collocated = false``) at the paper's gains;
+* ``open_loop``: ``control_enabled = false`` (the observer runs, the loads are zero);
 
-and, with ``--damping D > 0``, a fifth: the paper's design on a plate with Kelvin-Voigt
-damping D. Each runs 10 s at a 1 ms communication step with :mod:`cosim.master`; the
-paper's figures (PNG, drawn from the collocated run at the paper's gains) and the
-recorded results (``.npz``) go to ``results/paper/``.
+and, with ``--damping D > 0``, the paper's design on a plate with Kelvin-Voigt damping D.
+It prints one row per run (stdout, at most 30 lines): the design, delta, l, the initial
+state, E(T)/E(0) of ``energy`` (Omega_a) and of ``energy_physical`` (the mechanical
+energy), the fitted and the designed energy rate; then the paths it wrote. ``--json``
+prints the summary as JSON instead. Progress bars go to stderr. Figures (PNG), the
+recorded results (``.npz``), ``summary.json`` and ``manifest.json``
+(:mod:`plate_studies.manifest`) go to ``results/paper/``.
 """
 from __future__ import annotations
 
@@ -31,23 +37,99 @@ import numpy as np
 from fmu_common import PlateParameters
 
 from . import figures
+from .manifest import write_manifest
 from verification.decay import DecayFit, fit_decay_rate
 from cosim.master import CosimResult, run_cosimulation
 
-__all__ = ["ScenarioResult", "designed_energy_rate", "run_loop", "run_paper_scenario", "main"]
+__all__ = ["RunSpec", "RUNS", "ScenarioResult", "designed_energy_rate", "run_loop", "run_paper_scenario",
+           "format_table", "main"]
 
 #: The repository root (this module is ``plate_studies/paper_scenario.py``).
 REPO = Path(__file__).resolve().parents[1]
 
 
-def designed_energy_rate(params: PlateParameters, delta: Sequence[float], l: Sequence[float]) -> float:
-    """Energy decay rate the design promises: ``2 min(delta_i, l1/sqrt(eps), l2/sqrt(mu1), l3/sqrt(mu2))``.
+def designed_energy_rate(delta: Sequence[float]) -> float:
+    """Energy decay rate the loop can reach: ``2 min(delta_i)``.
 
-    The state decays like the slowest of the assigned target rates (``X' = E1 X``)
-    and of the observer's ``X~`` rates; the energy is quadratic in the state.
+    The target system decays like its slowest assigned rate (``X' = E1 X``) and the
+    energy is quadratic in the state. The observer gains ``l1..l3`` set no cap: ``X``,
+    the free-edge state, is measured and the observer starts from the first sample, so
+    ``X~ = 0`` and ``L1..L3`` never act (``docs/main_job.md``, section 2: ``l = 5`` and
+    ``l = 20`` give bit-identical plant energies in both designs).
     """
-    obs = (l[0] / math.sqrt(params.eps), l[1] / math.sqrt(params.mu1), l[2] / math.sqrt(params.mu2))
-    return 2.0 * min(*delta, *obs)
+    d = [float(v) for v in delta]
+    if not d or not all(math.isfinite(v) and v > 0 for v in d):
+        raise ValueError(f"delta = {delta!r} must be one or more finite rates > 0")
+    return 2.0 * min(d)
+
+
+#: The initial states a run can start from, as the plate's start values (both flags always given,
+#: so that a run means the same whatever the FMU's defaults).
+INITIAL_STATES = {
+    "paper raw": {"ic_smooth": False, "ic_filter": False},
+    "paper filtered": {"ic_smooth": False, "ic_filter": True},
+    "smooth": {"ic_smooth": True, "ic_filter": True},
+}
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of the scenario.
+
+    Parameters
+    ----------
+    name : str
+        File stem of its results and key in :class:`ScenarioResult`.
+    label : str
+        Legend text.
+    design : {"collocated", "paper"}
+        The controller design (``collocated`` start value).
+    delta : float or None
+        Assigned rate (all three); None: the scenario's ``--delta``.
+    initial : str
+        A key of :data:`INITIAL_STATES`.
+    control : bool
+        False: the open loop (the loads are zero; its growth is fitted on the mechanical energy).
+    damping : bool
+        True: the plate gets the scenario's Kelvin-Voigt damping.
+    """
+
+    name: str
+    label: str
+    design: str = "collocated"
+    delta: float | None = None
+    initial: str = "paper filtered"
+    control: bool = True
+    damping: bool = False
+
+    def __post_init__(self) -> None:
+        if self.design not in ("collocated", "paper"):
+            raise ValueError(f"design = {self.design!r} must be 'collocated' or 'paper'")
+        if self.initial not in INITIAL_STATES:
+            raise ValueError(f"initial = {self.initial!r} must be one of {sorted(INITIAL_STATES)}")
+        if self.delta is not None and not (math.isfinite(self.delta) and self.delta > 0):
+            raise ValueError(f"delta = {self.delta!r} must be None or a finite rate > 0")
+
+    def deltas(self, default: Sequence[float]) -> tuple[float, float, float]:
+        """The run's ``(delta1, delta2, delta3)``."""
+        return tuple(default) if self.delta is None else (self.delta,) * 3
+
+    @property
+    def energy_fitted(self) -> str:
+        """The output whose rate is fitted: the open loop's mechanical energy, else Omega_a."""
+        return "energy" if self.control else "energy_physical"
+
+
+#: The scenario's runs, the default (the figures' run) first (module docstring).
+RUNS = (
+    RunSpec("collocated", "collocated design"),
+    RunSpec("collocated_delta1", "collocated design, delta = 1", delta=1.0),
+    RunSpec("collocated_raw", "collocated design, raw paper state", initial="paper raw"),
+    RunSpec("paper_design", "paper's design", design="paper"),
+    RunSpec("open_loop", "open loop", control=False),
+)
+#: The run ``--damping`` adds.
+DAMPED_RUN = RunSpec("paper_design_damped", "paper's design, damped plate", design="paper", damping=True)
 
 
 @dataclass
@@ -57,36 +139,56 @@ class ScenarioResult:
     Attributes
     ----------
     runs : dict of CosimResult
-        ``"open_loop"`` (control off), ``"paper_design"`` (the paper's design),
-        ``"collocated"`` (the collocated design, same gains), ``"collocated_delta1"``
-        (``delta = 1``), ``"collocated_delta1_filtered"`` (the same with the plate's
-        ``ic_filter``), all on the paper's undamped plate, and with damping
-        ``"paper_design_damped"`` (Kelvin-Voigt damping in the plant).
+        One per :class:`RunSpec` name (:data:`RUNS`, and ``"paper_design_damped"`` with damping).
+    specs : dict of RunSpec
+        The runs' descriptions.
     fits : dict of DecayFit
-        Energy decay of the closed loops, fitted on ``[3.5 sqrt(eps), 8]`` s.
+        Fitted energy rates (positive = decay): the closed loops on ``energy`` over
+        ``[3.5 sqrt(eps), 8]`` s, the open loop on ``energy_physical`` over the whole run.
     designed_rate : float
-        The energy rate the design promises at the scenario's gains
-        (:func:`designed_energy_rate`); ``designed_rates`` has it for every closed loop.
+        :func:`designed_energy_rate` of the default run; ``designed_rates`` per closed loop.
+    delta, l : tuple of float
+        The scenario's gains (``--delta``, ``--gains``).
     figures : dict
-        Figure name to PNG path.
+        Figure name to PNG path; ``files`` every file written.
     """
 
     runs: dict[str, CosimResult]
+    specs: dict[str, RunSpec]
     fits: dict[str, DecayFit]
     designed_rate: float
+    delta: tuple[float, ...]
+    l: tuple[float, ...]
     figures: dict[str, Path] = field(default_factory=dict)
     designed_rates: dict[str, float] = field(default_factory=dict)
+    files: list[Path] = field(default_factory=list)
+
+    def ratio(self, name: str, output: str) -> float:
+        """``output(T)/output(0)`` of run ``name`` (``output``: ``energy`` or ``energy_physical``)."""
+        e = self.runs[name][output]
+        return float(e[-1] / e[0])
+
+    def rows(self) -> list[dict]:
+        """One dict per run: the columns of :func:`format_table`."""
+        out = []
+        for name, spec in self.specs.items():
+            fit = self.fits.get(name)
+            out.append({
+                "run": name, "design": "open loop" if not spec.control else spec.design,
+                "delta": spec.deltas(self.delta)[0], "l": self.l[0], "initial_state": spec.initial,
+                "energy_ratio": self.ratio(name, "energy"),
+                "energy_physical_ratio": self.ratio(name, "energy_physical"),
+                "fitted_rate": fit.rate if fit is not None else float("nan"),
+                "fitted_on": spec.energy_fitted,
+                "fit_window": [fit.t_start, fit.t_end] if fit is not None else None,
+                "designed_rate": self.designed_rates.get(name)})
+        return out
 
     def summary(self) -> dict:
-        ratio = {n: float(r["energy"][-1] / r["energy"][0]) for n, r in self.runs.items()}
-        return {
-            "energy_ratio_end_over_start": ratio,
-            "fitted_energy_rate": {n: f.rate for n, f in self.fits.items()},
-            "fit_windows": {n: [f.t_start, f.t_end] for n, f in self.fits.items()},
-            "designed_energy_rate": self.designed_rate,
-            "designed_energy_rates": self.designed_rates,
-            "figures": {k: str(v) for k, v in self.figures.items()},
-        }
+        return {"rows": self.rows(), "designed_energy_rate": self.designed_rate,
+                "delta": list(self.delta), "l": list(self.l),
+                "figures": {k: str(v) for k, v in self.figures.items()},
+                "files": [str(p) for p in self.files]}
 
 
 def run_loop(
@@ -132,61 +234,55 @@ def run_paper_scenario(
     damping: float = 0.0,
     show_plot: bool = False,
     progress: bool | None = None,
+    save_runs: bool = True,
 ) -> ScenarioResult:
-    """Build the FMUs, run the open loop and the closed loops, write figures and results.
+    """Build the FMUs, run :data:`RUNS`, write figures, results, summary and manifest.
 
     Parameters
     ----------
     out_dir : path
-        Where the PNG figures, one ``<run>.npz`` per run and ``summary.json`` go.
+        Where the PNG figures, one ``<run>.npz`` per run, ``summary.json`` and
+        ``manifest.json`` go.
     fmu_dir : path
         Where the FMUs are built (only what changed is rebuilt).
     stop, step : float
         Final time and communication step [s].
     delta, l : sequence of 3 floats
-        Target decay rates and observer gains (the paper: 5 and 5).
+        Target decay rates and observer gains of the runs at the paper's gains (the paper: 5 and 5).
     damping : float
-        If > 0, a fifth run: the paper's design on a plate with this Kelvin-Voigt damping
-        (the paper's plate has none; the paper's design converges only with it, see the README).
+        If > 0, one more run: the paper's design on a plate with this Kelvin-Voigt damping.
     show_plot : bool
         Also open the figures in a window (needs a display).
     progress : bool, optional
-        Progress bar; default: when stderr is a terminal.
+        Progress bars on stderr; default: when stderr is a terminal.
+    save_runs : bool
+        Write every recorded variable to ``<run>.npz`` (the published ``docs/figures/`` has none).
     """
     from fmu_build import build
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    fmus = build(fmu_dir)
+    fmus = build(fmu_dir, quiet=True)
     params = PlateParameters()
-    paper = {"collocated": False}
-    one = (1.0, 1.0, 1.0)
-    plan = {  # name: (delta, controller start values, plant start values)
-        "paper_design": (delta, paper, {}),
-        "collocated": (delta, {"collocated": True}, {}),
-        "collocated_delta1": (one, {"collocated": True}, {}),
-        "collocated_delta1_filtered": (one, {"collocated": True}, {"ic_filter": True}),
-    }
-    if damping > 0:
-        plan["paper_design_damped"] = (delta, paper, {"damping": damping})
-    kw = dict(stop=stop, step=step, progress=progress)
-    runs = {"open_loop": run_loop(fmus, delta, l, control_enabled=False, controller=paper, **kw)}
-    for name, (d, ctrl, plant) in plan.items():
-        runs[name] = run_loop(fmus, d, l, controller=ctrl, plant=plant, **kw)
-    for name, res in runs.items():
-        res.save(out / f"{name}.npz")
-    designed = {name: designed_energy_rate(params, d, l) for name, (d, _, _) in plan.items()}
-    # after 3.5 sqrt(eps) the observer has converged and the target state vanished; a shorter
-    # run (a smoke test) fits its second half
-    t_fit, t_end = (3.5 * math.sqrt(params.eps), FIT_END) if stop > FIT_END else (stop / 2, stop)
-    fits = {name: fit_decay_rate(res.time, res["energy"], t_start=t_fit, t_end=t_end,
-                                 floor=res["energy"][0] * 1e-13)
-            for name, res in runs.items() if name != "open_loop"}
-    figs = _draw(runs, fits, designed, params.L, stop, delta, l, damping, out)
-    res = ScenarioResult(runs=runs, fits=fits, designed_rate=designed["collocated"], figures=figs,
-                         designed_rates=designed)
-    (out / "summary.json").write_text(json.dumps(
-        {**res.summary(), "delta": list(delta), "l": list(l), "damping": damping}, indent=1))
+    delta, l = tuple(float(v) for v in delta), tuple(float(v) for v in l)
+    specs = {s.name: s for s in RUNS + ((DAMPED_RUN,) if damping > 0 else ())}
+    runs: dict[str, CosimResult] = {}
+    for name, spec in specs.items():
+        plant = {**INITIAL_STATES[spec.initial], "damping": damping if spec.damping else 0.0}
+        runs[name] = run_loop(fmus, spec.deltas(delta), l, control_enabled=spec.control, stop=stop, step=step,
+                              plant=plant, controller={"collocated": spec.design == "collocated"},
+                              progress=progress)
+    files = [res.save(out / f"{name}.npz") for name, res in runs.items()] if save_runs else []
+    designed = {n: designed_energy_rate(s.deltas(delta)) for n, s in specs.items() if s.control}
+    fits = {n: _fit(runs[n], s, params, stop) for n, s in specs.items()}
+    figs = _draw(runs, specs, fits, designed, params.L, stop, delta, l, out)
+    res = ScenarioResult(runs=runs, specs=specs, fits=fits, designed_rate=designed[RUNS[0].name], delta=delta,
+                         l=l, figures=figs, designed_rates=designed)
+    res.files = [*files, *figs.values(), out / "summary.json", out / "manifest.json"]
+    (out / "summary.json").write_text(json.dumps({**res.summary(), "stop": stop, "step": step,
+                                                  "damping": damping}, indent=1))
+    write_manifest(out, fmus, command="python -m plate_studies.paper_scenario", stop=stop, step=step,
+                   delta=list(delta), l=list(l), damping=damping)
     if show_plot:  # pragma: no cover - interactive
         import matplotlib.pyplot as plt
         import matplotlib.image as mpimg
@@ -199,16 +295,29 @@ def run_paper_scenario(
     return res
 
 
-def _draw(runs: dict[str, CosimResult], fits: dict[str, DecayFit], designed: dict[str, float], L: float,
-          stop: float, delta: Sequence[float], l: Sequence[float], damping: float, out: Path) -> dict[str, Path]:
-    """The scenario's figures; the field, error and load figures show the collocated run."""
+def _fit(res: CosimResult, spec: RunSpec, params: PlateParameters, stop: float) -> DecayFit:
+    """A run's energy rate: a closed loop's Omega_a on ``[3.5 sqrt(eps), FIT_END]``, the open loop's
+    mechanical energy over the whole run (Omega_a swings as energy moves between fields,
+    docs/main_job.md section 1); a run shorter than ``FIT_END`` (a smoke test) fits its second half."""
+    E = res[spec.energy_fitted]
+    if not spec.control:
+        return fit_decay_rate(res.time, E, t_start=0.0)
+    # after 3.5 sqrt(eps) the target's transport part has vanished (docs/collocated.md)
+    t0, t1 = (3.5 * math.sqrt(params.eps), FIT_END) if stop > FIT_END else (stop / 2, stop)
+    return fit_decay_rate(res.time, E, t_start=t0, t_end=t1, floor=E[0] * 1e-13)
+
+
+def _draw(runs: dict[str, CosimResult], specs: dict[str, RunSpec], fits: dict[str, DecayFit],
+          designed: dict[str, float], L: float, stop: float, delta: Sequence[float], l: Sequence[float],
+          out: Path) -> dict[str, Path]:
+    """The scenario's figures; the field, error and load figures show the default run (``RUNS[0]``)."""
     snap = [0.0, 0.5, 1.0, 2.0, 4.0, stop]
     figs: dict[str, Path] = {}
     figs["open_loop"] = figures.edge_map(
         runs["open_loop"], ["w", "alpha", "beta"], [r"$w(t,0,y)$", r"$\alpha(t,0,y)$", r"$\beta(t,0,y)$"], L,
         "Open loop (U = 0): free-edge response", out / "open_loop.png", symlog=False)
-    closed = runs["collocated"]
-    tag = f"collocated design, delta = {tuple(delta)}"
+    closed = runs[RUNS[0].name]
+    tag = f"collocated design, delta = {tuple(delta)}, filtered paper state"
     for name in ("w", "alpha", "beta"):
         figs[f"closed_{name}"] = figures.field_snapshots(
             closed, name, L, snap,
@@ -218,18 +327,44 @@ def _draw(runs: dict[str, CosimResult], fits: dict[str, DecayFit], designed: dic
         closed, L, out / "observer_errors.png", f"Observer errors ({tag}): plant field minus estimate")
     figs["controls"] = figures.controls(closed, L, out / "controls.png",
                                         f"Output-feedback boundary loads at x = 1 ({tag})")
-    labels = {"open_loop": "open loop", "paper_design": "paper's design",
-              "collocated": "collocated design", "collocated_delta1": "collocated design, delta = 1",
-              "collocated_delta1_filtered": "collocated design, delta = 1, ic_filter",
-              "paper_design_damped": f"paper's design, plate damping {damping:g}"}
-    E0 = {n: float(np.interp(fits[n].t_start, r.time, r["energy"])) for n, r in runs.items() if n in fits}
+    curves = [(f"{s.label}: {_ENERGY_NAME['energy']}", runs[n].time, runs[n]["energy"]) for n, s in specs.items()]
+    curves.append((f"open loop: {_ENERGY_NAME['energy_physical']}", runs["open_loop"].time,
+                   runs["open_loop"]["energy_physical"]))
+    start = {n: float(np.interp(f.t_start, runs[n].time, runs[n][specs[n].energy_fitted])) for n, f in fits.items()}
     figs["energy"] = figures.energy(
-        [(labels[n], r.time, r["energy"]) for n, r in runs.items()],
-        [(labels[n], fits[n], E0[n]) for n in fits],
-        [(f"design ({labels[n]})", designed[n], fits[n].t_start, E0[n])
-         for n in ("collocated", "collocated_delta1_filtered")],
+        curves, [(specs[n].label, f, start[n]) for n, f in fits.items()],
+        [(f"design ({specs[n].label})", designed[n], fits[n].t_start, start[n]) for n in
+         (RUNS[0].name, "collocated_delta1")],
         out / "energy.png", f"Energy on the undamped plate, gains delta = {tuple(delta)}, l = {tuple(l)}")
     return figs
+
+
+#: How the table and the figure name the two energies.
+_ENERGY_NAME = {"energy": "Omega_a", "energy_physical": "mechanical"}
+
+
+def format_table(res: ScenarioResult) -> str:
+    """The scenario as a short text table: one row per run, then the paths written."""
+    T = f"{res.runs[RUNS[0].name].time[-1]:g}"
+    head = (f"{'run':<20} {'design':<10} {'delta':>5} {'l':>4} {'initial state':<14} "
+            f"{'E(' + T + ')/E(0) Omega_a':>19} {'mechanical':>10} {'rate [1/s] (fitted on)':>24} {'designed':>8}")
+    lines = [head, "-" * len(head)]
+    for r in res.rows():
+        designed = "" if r["designed_rate"] is None else f"{r['designed_rate']:.2f}"
+        rate = f"{r['fitted_rate']:.3g} ({_ENERGY_NAME[r['fitted_on']]})"
+        lines.append(f"{r['run']:<20} {r['design']:<10} {r['delta']:>5g} {r['l']:>4g} {r['initial_state']:<14} "
+                     f"{r['energy_ratio']:>19.3g} {r['energy_physical_ratio']:>10.4g} {rate:>24} {designed:>8}")
+    def windows(control: bool) -> str:
+        return ", ".join(sorted({f"[{f.t_start:.2f}, {f.t_end:.2f}] s" for n, f in res.fits.items()
+                                 if res.specs[n].control == control}))
+
+    lines.append(f"E ratios: energy (Omega_a) and energy_physical (mechanical); rate: fitted energy decay rate "
+                 f"(negative = growth), closed loops on {windows(True)}, open loop on {windows(False)}")
+    folders = sorted({str(p.parent) for p in res.files})
+    lines.append(f"wrote {len(res.files)} files to {', '.join(folders)}: "
+                 + ", ".join(sorted(p.name for p in res.files if p.suffix != ".npz"))
+                 + (", <run>.npz" if any(p.suffix == ".npz" for p in res.files) else ""))
+    return "\n".join(lines)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -242,11 +377,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--gains", type=float, nargs=3, default=(5.0, 5.0, 5.0), help="observer gains l1 l2 l3")
     ap.add_argument("--damping", type=float, default=0.0,
                     help="if > 0, add a run of the paper's design on a plate with this Kelvin-Voigt damping")
+    ap.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")
     ap.add_argument("--show", action="store_true", help="show the figures")
     a = ap.parse_args(argv)
     res = run_paper_scenario(a.out, a.fmu_dir, a.stop, a.step, a.delta, a.gains, damping=a.damping,
                              show_plot=a.show)
-    print(json.dumps(res.summary(), indent=1))
+    print(json.dumps(res.summary(), indent=1) if a.json else format_table(res))
     return 0
 
 

@@ -15,12 +15,16 @@ and returns a flat metrics dict (:func:`case_metrics`), never the trajectories:
 ``energy_0``              ``energy`` at t = 0
 ``energy_ratio``          ``energy(t_end) / energy(0)``; ``energy_max_ratio`` the largest
 ``peak_U1..3``            largest ``|U_c[j]|`` over the stations and the recorded samples
+``energy_physical_ratio`` with ``options.physical``: ``energy_physical(t_end) / energy_physical(0)``
+                          (the mechanical energy), and ``physical_rate``, its rate fitted on
+                          the whole run (positive = decay; the open loop's growth is negative)
+``refused_at``            the time at which an FMU refused a step (NaN when none refused)
 ``t_end``                 the time reached (the stop time unless the run failed)
 ``wall_s``                wall time of the case on its worker [s], ``init_s`` of which
                           initializing the two FMUs (kernel solves, plate set-up)
 ``mode{n}_rate`` ...      with ``options.modes = M``: per Fourier mode ``n = 0..M`` the
                           decay rate (late window), ``_ratio`` (final/initial), ``_max_ratio``,
-                          ``_amp0`` and ``_max`` of the free-edge modal amplitude
+                          ``_amp0``, ``_end`` and ``_max`` of the free-edge modal amplitude
                           ``sqrt(w_n^2 + alpha_n^2 + beta_n^2)(t, 0)``; rate and ratios are NaN
                           for a mode not excited at t = 0 (amplitude below 1e-12 of the largest)
 ========================  =====================================================
@@ -163,6 +167,9 @@ class CaseOptions:
     early_fit : (float, float), optional
         A second energy fit window ``(t_start, t_end)`` [s], reported as
         ``early_decay_rate``, ``early_fit_t_start``, ``early_fit_t_end``.
+    physical : bool
+        Also record the plate's ``energy_physical`` (the mechanical energy) and report
+        ``energy_physical_ratio`` and ``physical_rate``.
     """
 
     fit_start: float | None = None
@@ -176,6 +183,7 @@ class CaseOptions:
     modes: int = -1
     ordering: str = "gauss-seidel"
     early_fit: tuple[float, float] | None = None
+    physical: bool = False
 
     def __post_init__(self) -> None:
         if self.early_fit is not None:
@@ -210,6 +218,8 @@ class CaseOptions:
             object.__setattr__(self, "saturation", sat)
         if isinstance(self.modes, bool) or not isinstance(self.modes, int) or self.modes < -1:
             raise ValueError(f"modes = {self.modes!r} must be an integer >= -1 (-1: no modal metrics)")
+        if not isinstance(self.physical, bool):
+            raise ValueError(f"physical = {self.physical!r} must be True or False")
         if self.ordering not in ("gauss-seidel", "jacobi"):
             raise ValueError(f"ordering = {self.ordering!r} must be 'gauss-seidel' or 'jacobi'")
         if self.perturbed and self.ordering != "gauss-seidel":
@@ -286,7 +296,8 @@ class Case:
 
     def record(self, stations: int) -> list[str]:
         """Variables recorded for the metrics (energy, loads, free-edge values for modal metrics)."""
-        names = ["energy"] + [f"{c}[{j}]" for c in LOADS for j in range(1, stations + 1)]
+        names = ["energy"] + (["energy_physical"] if self.options.physical else [])
+        names += [f"{c}[{j}]" for c in LOADS for j in range(1, stations + 1)]
         if self.options.modes >= 0:
             names += [f"{c}[{j}]" for c in ("w", "alpha", "beta") for j in range(1, stations + 1)]
         return names
@@ -413,6 +424,12 @@ def case_metrics(case: Case, result: CosimResult) -> dict[str, Any]:
               else _fit(t[:0], E[:0], a, b, 0))
         row.update({"early_decay_rate": ef["rate"], "early_fit_t_start": ef["t_start"],
                     "early_fit_t_end": ef["t_end"]})
+    if case.options.physical:
+        P = result["energy_physical"]
+        P0 = float(P[0]) if P.size else float("nan")
+        row["energy_physical_ratio"] = float(P[-1] / P0) if P.size and P0 > 0 else float("nan")
+        row["physical_rate"] = (_fit(t, P, 0.0, t1, 0.0)["rate"] if np.all(np.isfinite(P)) and P0 > 0
+                                else float("nan"))
     for c in LOADS:
         U = result.group(c)
         row[f"peak_{c}"] = float(np.nanmax(np.abs(U))) if U.size else float("nan")
@@ -427,6 +444,7 @@ def case_metrics(case: Case, result: CosimResult) -> dict[str, Any]:
             a = amp[:, n]
             a0 = float(a[0])
             row[f"mode{n}_amp0"] = a0
+            row[f"mode{n}_end"] = float(a[-1])
             row[f"mode{n}_max"] = float(np.nanmax(a))
             if excited[n]:
                 mf = _fit(t, a, t0, t1, case.options.energy_floor ** 0.5 * a0)
@@ -552,7 +570,8 @@ def run_case(case: Case, fmus: FmuBundle | Mapping[str, str | Path]) -> dict[str
     """
     wall0 = time.perf_counter()
     row: dict[str, Any] = case.describe()
-    row.update({"status": "error", "error": "", "worker": f"{socket.gethostname()}:{os.getpid()}"})
+    row.update({"status": "error", "error": "", "refused_at": float("nan"),
+                "worker": f"{socket.gethostname()}:{os.getpid()}"})
     try:
         paths = fmus.paths() if isinstance(fmus, FmuBundle) else {k: str(v) for k, v in fmus.items()}
         try:
@@ -572,6 +591,8 @@ def run_case(case: Case, fmus: FmuBundle | Mapping[str, str | Path]) -> dict[str
             if partial is not None and len(partial.time) > 1:
                 row.update(case_metrics(case, partial))
             row["status"] = "diverged" if _looks_diverged(str(exc)) else "error"
+            # when the plate (or the controller) refused a step: a row of its own, not a crash of the study
+            row["refused_at"] = float(exc.time) if exc.time is not None else float("nan")
         else:
             row.update(case_metrics(case, res))
             row["init_s"] = res.info.get("init_time_s", float("nan"))

@@ -35,5 +35,11 @@ def test_quick_start_main_job_runs(tmp_path, project_fmus):
                            "--fmu-dir", str(project_fmus["ElasticPlate"].parent)], cwd=REPO, capture_output=True, text=True,
                           timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    for name in ("energy.png", "closed_w.png", "summary.json", "collocated.npz", "paper_design.npz"):
+    for name in ("energy.png", "closed_w.png", "summary.json", "manifest.json", "collocated.npz",
+                 "paper_design.npz"):
         assert (tmp_path / "paper" / name).is_file(), name
+    # the job speaks briefly: one table row per run and the paths, no JSON (docs/main_job.md)
+    out = proc.stdout.strip().splitlines()
+    assert 5 < len(out) <= 30, proc.stdout
+    assert out[0].split()[:2] == ["run", "design"] and not proc.stdout.lstrip().startswith("{")
+    assert str(tmp_path / "paper") in out[-1]
