@@ -88,8 +88,7 @@ def test_collocated_loop_from_the_raw_papers_initial_state(project_fmus):
 def test_collocated_delta1_from_the_filtered_papers_state(project_fmus):
     """Acceptance of the main job (docs/main_job.md): delta = 1, l = 20 from the filtered paper state
     decays at 2 delta within 15 % on [3.5 sqrt(eps), 8] s and ends at E(10)/E(0) <= 1e-5. 15 %: the
-    fit window still holds some of the floor the plate grid leaves (measured 1.79 in the README,
-    """ + "measured 1.79, E(10)/E(0) = 3.2e-6" + """)."""
+    fit window still holds some of the floor the plate grid leaves (measured 1.79, E(10)/E(0) = 3.2e-6)."""
     res = run_loop(project_fmus, **ROBUST, stop=10.0, record_every=20, plant=FILTERED, record=["energy"])
     E = res["energy"]
     assert E[-1] <= 1e-5 * E[0], f"E(10)/E(0) = {E[-1] / E[0]:.3g}"
@@ -100,7 +99,7 @@ def test_collocated_delta1_from_the_filtered_papers_state(project_fmus):
 @pytest.mark.slow
 def test_default_run_from_the_filtered_papers_state(project_fmus):
     """The main job's default run: the collocated design at the paper's gains (delta = l = 5) from the
-    filtered paper state ends at E(10)/E(0) <= 1e-5 (""" + "measured 3.1e-6" + """)."""
+    filtered paper state ends at E(10)/E(0) <= 1e-5 (measured 3.1e-6)."""
     res = run_loop(project_fmus, delta=(5.0, 5.0, 5.0), l=(5.0, 5.0, 5.0), stop=10.0, record_every=20,
                    plant=FILTERED, controller={"collocated": True}, record=["energy"])
     E = res["energy"]
