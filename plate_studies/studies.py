@@ -56,8 +56,8 @@ from .manifest import write_manifest
 from .paper_scenario import FIT_END, INITIAL_STATES, designed_energy_rate
 from .sweep import Case, CaseOptions, FmuBundle, local_client, map_parallel, run_sweep, write_csv
 
-__all__ = ["study_decay", "study_flutter", "study_robustness", "study_truncation", "STUDIES", "run_studies",
-           "main"]
+__all__ = ["decay_cases", "flutter_fmu_cases", "robustness_cases", "truncation_cases", "study_decay",
+           "study_flutter", "study_robustness", "study_truncation", "STUDIES", "run_studies", "main"]
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_OUT = REPO / "docs" / "studies"
@@ -128,8 +128,8 @@ def _case(name: str, ic: str, *, delta: float = 1.0, design: str = "collocated",
             **{f"delta{i}": delta for i in (1, 2, 3)}, **{f"l{i}": L_GAIN for i in (1, 2, 3)}, **(controller or {})}
     on = bool(ctrl["control_enabled"])
     lab = {"ic": ic, "design": design if on else "open loop", "delta": delta, "l": L_GAIN,
-           "observer_nx": ctrl["observer_nx"], "designed_rate": designed_energy_rate((delta,) * 3) if on else None,
-           **(labels or {})}
+           "observer_nx": ctrl["observer_nx"],
+           "designed_rate": designed_energy_rate((delta,) * 3) if on else float("nan"), **(labels or {})}
     return Case(name, plant={**INITIAL_STATES[ic], **(plant or {})}, controller=ctrl, stop=STOP, step=1e-3,
                 labels=lab, options=CaseOptions(fit_start=FIT[0], fit_end=FIT[1], ordering=ordering, modes=modes,
                                                 physical=physical))
@@ -146,12 +146,19 @@ def _table(rows: list[dict], keys: Sequence[str]) -> list[dict]:
 
 
 # =========================================================================== 1. decay
-def study_decay(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) -> dict:
-    """Measured against designed energy decay rate (study 1)."""
+def decay_cases(quick: bool = False) -> list[Case]:
+    """Study 1's cases: per initial state and observer grid, delta from 0.5 to 5."""
     deltas = (1.0, 2.0) if quick else (0.5, 1.0, 2.0, 3.0, 4.0, 5.0)
     grids = (OBS_NX,) if quick else (OBS_NX, 100)
-    cases = [_case(f"{ic} delta={d:g} observer_nx={nx}", ic, delta=d, controller={"observer_nx": nx}, modes=3)
-             for ic in INITIAL for nx in grids for d in deltas]
+    return [_case(f"{ic} delta={d:g} observer_nx={nx}", ic, delta=d, controller={"observer_nx": nx}, modes=3)
+            for ic in INITIAL for nx in grids for d in deltas]
+
+
+def study_decay(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) -> dict:
+    """Measured against designed energy decay rate (study 1)."""
+    cases = decay_cases(quick)
+    deltas = sorted({c.labels_dict["delta"] for c in cases})
+    grids = sorted({c.labels_dict["observer_nx"] for c in cases})
     rows = run_sweep(cases, fmus, client=client, progress=_PROGRESS, title="decay")
     _rate_ratio(rows)
     cols = ["name", "ic", "design", "delta", "l", "observer_nx", "designed_rate", "decay_rate",
@@ -318,12 +325,9 @@ def study_flutter(fmus: FmuBundle | None, out: Path, client: Any, quick: bool = 
                                      "decay_rate", "physical_rate", "designed_rate", "status"))}
 
 
-def _flutter_fmu_rows(fmus: FmuBundle | None, speeds: Sequence[float], delta: float, quick: bool, out: Path,
-                      client: Any) -> list[dict]:
-    """Study 2's runs through the FMUs (``flutter_fmu.csv``): per speed and initial state, the open loop
-    and the collocated closed loop, the design's theta and xi those of the plant."""
-    if fmus is None or not speeds:
-        return []
+def flutter_fmu_cases(speeds: Sequence[float], delta: float = 1.0, quick: bool = False) -> list[Case]:
+    """Study 2's runs through the FMUs: per speed and initial state, the open loop and the collocated
+    closed loop, the design's theta and xi those of the plant."""
     cases = []
     for U in speeds:
         p = flow_parameters(U)
@@ -333,7 +337,16 @@ def _flutter_fmu_rows(fmus: FmuBundle | None, speeds: Sequence[float], delta: fl
                 cases.append(_case(f"{ic} U={U:g} {'closed' if on else 'open'}", ic, delta=delta, plant=flow,
                                    controller={**flow, "control_enabled": on}, labels={"U": U, **flow},
                                    physical=True))
-    rows = run_sweep(cases, fmus, client=client, progress=_PROGRESS, title="flutter-fmu")
+    return cases
+
+
+def _flutter_fmu_rows(fmus: FmuBundle | None, speeds: Sequence[float], delta: float, quick: bool, out: Path,
+                      client: Any) -> list[dict]:
+    """Study 2's runs through the FMUs (:func:`flutter_fmu_cases`, ``flutter_fmu.csv``)."""
+    if fmus is None or not speeds:
+        return []
+    rows = run_sweep(flutter_fmu_cases(speeds, delta, quick), fmus, client=client, progress=_PROGRESS,
+                     title="flutter-fmu")
     write_csv(rows, out / "flutter_fmu.csv",
               ["name", "U", "ic", "design", "theta", "xi", "designed_rate", "decay_rate", "fit_t_start",
                "fit_t_end", "energy_ratio", "energy_physical_ratio", "physical_rate", "peak_U1", "peak_U2",
@@ -393,15 +406,12 @@ def _plot_flutter(rows: list[dict], plate_rows: list[dict], fmu_rows: list[dict]
 
 
 # =========================================================================== 3. robustness
-def _robustness_cases(quick: bool) -> list[Case]:
+#: the quick set's robustness runs (collocated design, filtered paper state), one of them refused
+QUICK_VARIANTS = ("nominal", "design theta x1.25", "Jacobi, plate nx = 16")
+
+
+def robustness_cases(quick: bool = False) -> list[Case]:
     """Study 3's cases: per design and initial state, model mismatch, a finer plate, the ordering."""
-    if quick:
-        ic = INITIAL[0]
-        return [_case(f"collocated {ic} nominal", ic, labels={"variant": "nominal"}),
-                _case(f"collocated {ic} theta x1.25", ic, controller={"theta": 1.25 * PAPER.theta},
-                      labels={"variant": "design theta x1.25"}),
-                _case(f"collocated {ic} jacobi nx=16", ic, plant={"nx": 16}, ordering="jacobi",
-                      labels={"variant": "Jacobi, plate nx = 16", "plate_nx": 16})]
     cases = []
     for design in ("collocated", "paper"):
         for ic in INITIAL:
@@ -417,12 +427,15 @@ def _robustness_cases(quick: bool) -> list[Case]:
             cases.append(case("plate nx = 16", plant={"nx": 16}))
             cases.append(case("Jacobi", ordering="jacobi"))
             cases.append(case("Jacobi, plate nx = 16", plant={"nx": 16}, ordering="jacobi"))
+    if quick:
+        return [c for c in cases if c.labels_dict["design"] == "collocated" and c.labels_dict["ic"] == INITIAL[0]
+                and c.labels_dict["variant"] in QUICK_VARIANTS]
     return cases
 
 
 def study_robustness(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) -> dict:
     """Model mismatch, plate grid and ordering, both designs (study 3)."""
-    rows = run_sweep(_robustness_cases(quick), fmus, client=client, progress=_PROGRESS, title="robustness")
+    rows = run_sweep(robustness_cases(quick), fmus, client=client, progress=_PROGRESS, title="robustness")
     _rate_ratio(rows)
     cols = ["name", "design", "ic", "variant", "plate_nx", "ordering", "delta", "l", "designed_rate", "decay_rate",
             "measured_over_designed", "fit_t_start", "fit_t_end", "energy_ratio", "energy_max_ratio", "peak_U1",
@@ -456,11 +469,18 @@ def study_robustness(fmus: FmuBundle, out: Path, client: Any, quick: bool = Fals
 N_MODES = 8
 
 
+def truncation_cases(quick: bool = False) -> list[Case]:
+    """Study 4's cases: controller ``N`` = 1..5 per initial state, free-edge modes up to ``N_MODES``."""
+    Ns = (1, 3) if quick else (1, 2, 3, 4, 5)
+    return [_case(f"{ic} N={N}", ic, controller={"N": N}, labels={"N": N}, modes=N_MODES)
+            for ic in (INITIAL[:1] if quick else INITIAL) for N in Ns]
+
+
 def study_truncation(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) -> dict:
     """Controller ``N`` against the content of the uncontrolled modes at t = 10 (study 4)."""
-    Ns = (1, 3) if quick else (1, 2, 3, 4, 5)
-    ics = INITIAL[:1] if quick else INITIAL
-    cases = [_case(f"{ic} N={N}", ic, controller={"N": N}, labels={"N": N}, modes=N_MODES) for ic in ics for N in Ns]
+    cases = truncation_cases(quick)
+    Ns = sorted({c.labels_dict["N"] for c in cases})
+    ics = [ic for ic in INITIAL if any(c.labels_dict["ic"] == ic for c in cases)]
     rows = run_sweep(cases, fmus, client=client, progress=_PROGRESS, title="truncation")
     for r in rows:
         a0 = sum(_num(r.get(f"mode{n}_amp0")) ** 2 for n in range(N_MODES + 1))

@@ -283,6 +283,10 @@ class Case:
         return dict(self.controller)
 
     @property
+    def labels_dict(self) -> dict[str, Any]:
+        return dict(self.labels)
+
+    @property
     def record_every(self) -> int:
         return max(1, int(round(self.options.record_interval / self.step)))
 
