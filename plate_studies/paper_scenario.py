@@ -184,11 +184,16 @@ class ScenarioResult:
                 "designed_rate": self.designed_rates.get(name)})
         return out
 
-    def summary(self) -> dict:
+    def summary(self, base: Path | None = None) -> dict:
+        """The rows and settings as JSON values; paths relative to ``base`` when given (a published summary
+        names no machine's folders)."""
+        def rel(p: Path) -> str:
+            return str(p.relative_to(base) if base is not None else p)
+
         return {"rows": self.rows(), "designed_energy_rate": self.designed_rate,
                 "delta": list(self.delta), "l": list(self.l),
-                "figures": {k: str(v) for k, v in self.figures.items()},
-                "files": [str(p) for p in self.files]}
+                "figures": {k: rel(v) for k, v in self.figures.items()},
+                "files": [rel(p) for p in self.files]}
 
 
 def run_loop(
@@ -279,7 +284,7 @@ def run_paper_scenario(
     res = ScenarioResult(runs=runs, specs=specs, fits=fits, designed_rate=designed[RUNS[0].name], delta=delta,
                          l=l, figures=figs, designed_rates=designed)
     res.files = [*files, *figs.values(), out / "summary.json", out / "manifest.json"]
-    (out / "summary.json").write_text(json.dumps({**res.summary(), "stop": stop, "step": step,
+    (out / "summary.json").write_text(json.dumps({**res.summary(base=out), "stop": stop, "step": step,
                                                   "damping": damping}, indent=1))
     write_manifest(out, fmus, command="python -m plate_studies.paper_scenario", stop=stop, step=step,
                    delta=list(delta), l=list(l), damping=damping)

@@ -432,7 +432,7 @@ def case_metrics(case: Case, result: CosimResult) -> dict[str, Any]:
         P = result["energy_physical"]
         P0 = float(P[0]) if P.size else float("nan")
         row["energy_physical_ratio"] = float(P[-1] / P0) if P.size and P0 > 0 else float("nan")
-        row["physical_rate"] = (_fit(t, P, 0.0, t1, 0.0)["rate"] if np.all(np.isfinite(P)) and P0 > 0
+        row["physical_rate"] = (_fit(t, P, 0.0, float(t[-1]), 0.0)["rate"] if np.all(np.isfinite(P)) and P0 > 0
                                 else float("nan"))
     for c in LOADS:
         U = result.group(c)

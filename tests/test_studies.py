@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 
 from plate_studies import studies
@@ -98,3 +99,23 @@ def test_all_quick_runs_end_to_end(project_fmus, tmp_path, capsys):
     assert rob["nominal"]["status"] == "ok" and math.isnan(rob["nominal"]["refused_at"])
     printed = capsys.readouterr().out.splitlines()
     assert printed[0].split()[:2] == ["run", "design"] and len(printed) <= 31
+
+
+def test_physical_metrics_fit_the_whole_run():
+    """``physical = True``: the mechanical energy's ratio and its rate over [0, stop], not the Omega_a window."""
+    from cosim.results import CosimResult
+    from plate_studies.sweep import Case, CaseOptions, case_metrics
+
+    t = np.linspace(0.0, 10.0, 201)
+    names = ["energy", "energy_physical"] + [f"U{c}[1]" for c in (1, 2, 3)]
+    # Omega_a decays at 2 /s; the mechanical energy grows at 0.001 /s with a swing that a short window would see
+    E, P = np.exp(-2.0 * t), np.exp(0.001 * t) * (1 + 1e-4 * np.sin(3 * t))
+    res = CosimResult(t, names, np.column_stack([E, P, np.zeros((t.size, 3))]))
+    case = Case("x", stop=10.0, options=CaseOptions(fit_start=6.0, fit_end=8.0, physical=True))
+    assert case.record(1)[:2] == ["energy", "energy_physical"]
+    row = case_metrics(case, res)
+    assert row["energy_physical_ratio"] == pytest.approx(P[-1] / P[0], rel=1e-12)
+    # the least-squares rate of exp(0.001 t) with a 1e-4 swing: within 3e-5 of -0.001 over 10 s
+    np.testing.assert_allclose(row["physical_rate"], -0.001, atol=3e-5)
+    np.testing.assert_allclose(row["decay_rate"], 2.0, rtol=1e-9)
+    assert (row["fit_t_start"], row["fit_t_end"]) == (6.0, 8.0)
