@@ -19,7 +19,8 @@ DOCS = [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md"))]
 PACKAGES = ("fmu_common", "fmu_plate", "fmu_controller", "fmu_build", "cosim", "verification", "plate_studies",
             "benchmarks", "tests", "shim")
 #: prefixes of paths that runs or builds create (a quick study run too), or that live inside an FMU archive
-GENERATED = ("dist/", "results/", "docs/studies/quick/", "binaries/", "resources/", "sources/", "build/", "/", "~", "$", "http")
+GENERATED = ("dist/", "results/", "docs/studies/quick/", "binaries/", "resources/", "sources/", "build/", "/", "~",
+             "$", "http")
 SUFFIX = re.compile(r"\.(py|md|json|csv|png|c|h|txt|toml|cfg|ini|ssp|npz|sh|xml|fmu)$")
 
 
