@@ -41,8 +41,8 @@ from .manifest import write_manifest
 from verification.decay import DecayFit, fit_decay_rate
 from cosim.master import CosimResult, run_cosimulation
 
-__all__ = ["RunSpec", "RUNS", "ScenarioResult", "designed_energy_rate", "run_loop", "run_paper_scenario",
-           "format_table", "main"]
+__all__ = ["INITIAL_STATES", "RunSpec", "RUNS", "DAMPED_RUN", "ScenarioResult", "designed_energy_rate", "run_loop",
+           "run_paper_scenario", "format_table", "main"]
 
 #: The repository root (this module is ``plate_studies/paper_scenario.py``).
 REPO = Path(__file__).resolve().parents[1]
