@@ -22,7 +22,9 @@ beyond the standard library, numpy, scipy, pythonfmu and the bundled packages
 
 After the build, ``modelDescription.xml`` is patched where pythonfmu 0.7 leaves
 it incomplete (it writes no ``ModelStructure/InitialUnknowns``), and the FMU must
-pass :func:`fmpy.validation.validate_fmu` with no problem, or the build fails.
+pass :func:`fmpy.validation.validate_fmu` and the FMI 2.0 table of allowed
+(causality, variability, initial) combinations (:mod:`fmu_build.fmi_variables`, which
+validate_fmu does not check) with no problem, or the build fails.
 
 On Linux, when a C compiler (``gcc`` or ``cc``) is found, the FMU's entry library
 ``binaries/linux64/<name>.so`` is the shim ``shim/fmi2_shim.c`` compiled here: it
@@ -57,6 +59,8 @@ from pathlib import Path
 from typing import Any, Iterable, Iterator, Mapping, Sequence
 from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
+
+from . import fmi_variables
 
 __all__ = [
     "BuildError",
@@ -172,6 +176,7 @@ def input_hash(script: Path, packages: Sequence[Path], options: Mapping[str, obj
     feed("options", json.dumps(dict(options), sort_keys=True).encode())
     feed("pythonfmu", pythonfmu.__version__.encode())
     feed("fmu_build/builder.py", Path(__file__).read_bytes())
+    feed("fmu_build/fmi_variables.py", Path(fmi_variables.__file__).read_bytes())  # the build's checks
     feed("script:" + script.name, script.read_bytes())
     for package in packages:
         for f in _package_files(package):
@@ -410,7 +415,9 @@ def _finish(raw_fmu: Path, target: Path, info: dict, shim: Path | None = None) -
         dst.writestr(f"resources/{BUILD_INFO}", json.dumps(info, indent=1, sort_keys=True))
     from fmpy.validation import validate_fmu
 
-    problems = validate_fmu(str(tmp))
+    with zipfile.ZipFile(tmp) as fmu:  # the FMI 2.0 table that validate_fmu does not check
+        problems = fmi_variables.variable_problems(fmu.read("modelDescription.xml"))
+    problems = problems or validate_fmu(str(tmp))
     if problems:
         tmp.unlink()
         raise BuildError(f"{target.name} does not validate:\n  " + "\n  ".join(problems))

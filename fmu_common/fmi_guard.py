@@ -45,6 +45,7 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
 from fmu_common import state_bytes
+from fmu_common.host_steps import within_limit
 
 __all__ = ["HostError", "guarded", "last_caller", "refuse_static", "status_channel", "vr_index"]
 
@@ -316,7 +317,7 @@ def _check_step(slave: Any, t: float, h: float) -> None:
     _require(slave, "fmi2DoStep", STEP)
     _finite("fmi2DoStep", currentCommunicationPoint=t, communicationStepSize=h)
     h_max = getattr(slave, "HOST_MAX_STEP", math.inf)
-    if not 0.0 < h <= h_max:
+    if not (h > 0.0 and within_limit(h, h_max)):  # a step of h_max up to rounding passes (docs/hosts.md)
         bound = "> 0" if h_max == math.inf else f"in (0, {h_max:g}]"
         raise HostError(f"fmi2DoStep: communicationStepSize = {h!r} must be {bound}")
 

@@ -36,6 +36,7 @@ from pythonfmu.enums import Fmi2Status
 
 from fmu_controller.controller import MEASUREMENTS, ControllerSettings, MeasurementError, PlateControllerCore
 from fmu_common import state_bytes
+from fmu_common.host_steps import same_step
 from fmu_common.fmi_guard import HostError, deserialize_state, guarded, serialize_state, vr_index
 from fmu_common.contract import EXCHANGED, LOADS, PLATE_PARAMETER_DOC, load_build_config
 from fmu_common.parameters import PlateParameters
@@ -238,7 +239,9 @@ class PlateController(Fmi2Slave):
             self.log(f"doStep: step size {step_size!r} must be > 0", Fmi2Status.error)
             return False
         try:
-            if abs(step_size - core.dt) > 1e-9 * core.dt:
+            # A step within rounding of the sample time in use keeps its propagators, bit
+            # for bit; only a real change of step re-discretizes (docs/hosts.md, section 3).
+            if not same_step(step_size, core.dt):
                 core.set_dt(step_size)   # exact re-discretization (cached on disk)
             loads = core.step(self._meas)
         except MeasurementError as exc:

@@ -43,6 +43,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
 from fmu_common import state_bytes
+from fmu_common.host_steps import substeps
 from fmu_common.fmi_guard import HostError, deserialize_state, guarded, serialize_state, vr_index
 from fmu_common.contract import (ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS, EXCHANGED, LOADS, PLATE_PARAMETER_DOC,
                                  field_x_grid, load_build_config)
@@ -149,7 +150,7 @@ class ElasticPlate(Fmi2Slave):
             for j in range(1, NS + 1):
                 self._add(Real(f"{fam}[{j}]", description=EXCHANGED[fam].description(j, NS),
                                causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
-                               initial=Fmi2Initial.exact), _IN, 0.0)
+                               start=0.0), _IN, 0.0)  # FMI 2.0 allows no `initial` on inputs (docs/hosts.md)
         out = dict(causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                    initial=Fmi2Initial.calculated)
         for fam in EDGE_MEASUREMENTS + ACTUATED_EDGE_MEASUREMENTS:   # PlateModel.edge_measurements order
@@ -224,7 +225,7 @@ class ElasticPlate(Fmi2Slave):
             self.log(f"doStep at t = {current_time!r}, but the plate is at t = {self._state.t!r}; step refused",
                      Fmi2Status.discard)
             return False
-        if step_size > MAX_SUBSTEPS * self._model.dt_max:
+        if substeps(step_size, self._model.dt_max)[0] > MAX_SUBSTEPS:  # the core's split (docs/hosts.md)
             self.log(f"doStep of {step_size!r} s needs more than {MAX_SUBSTEPS} sub-steps of dt_max = "
                      f"{self._model.dt_max!r} s; step refused", Fmi2Status.error)
             return False

@@ -51,7 +51,8 @@ trapezoidal step multiplies each modal coordinate by the Cayley factor
 ``(1 + h lam/2)/(1 - h lam/2)``. This is algebraically the same step as solving the
 Newmark system, at O(unknowns) cost. Inputs are held constant over a step
 (zero-order hold); a step longer than ``dt_max`` is split into equal sub-steps,
-which the modal form evaluates in closed form.
+which the modal form evaluates in closed form (a host's step within rounding of a
+multiple of ``dt_max`` is split as that multiple, ``docs/hosts.md``).
 """
 from __future__ import annotations
 
@@ -74,6 +75,7 @@ from .initial import (
     smooth_initial_fields,
 )
 from fmu_common.blas import blas_single, single_threaded_blas
+from fmu_common.host_steps import substeps
 from fmu_common.parameters import ParameterError, PlateParameters, check_int, check_nonnegative
 from fmu_common.contract import EDGE_MEASUREMENTS
 
@@ -608,7 +610,9 @@ class PlateModel:
         ``damping omega^2 / 2``. Default 0 (the paper's undamped plate).
     dt_max : float
         Longest internal step (seconds); a step ``h`` is taken as
-        ``ceil(h/dt_max)`` equal trapezoidal sub-steps, evaluated in closed form.
+        ``ceil(h/dt_max)`` equal trapezoidal sub-steps, evaluated in closed form,
+        and a step within rounding of ``m dt_max`` as ``m`` sub-steps of ``dt_max``
+        (:func:`fmu_common.host_steps.substeps`, ``docs/hosts.md``).
     blowup_limit : float
         A step whose modal state norm is not finite or exceeds this is refused
         with :class:`PlateBlowUpError`.
@@ -686,7 +690,7 @@ class PlateModel:
                     _DECOMP_CACHE.popitem(last=False)
         else:
             vars(self).update(shared)
-        self._step_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._step_cache: dict[tuple[int, float], tuple[np.ndarray, np.ndarray]] = {}
         self._field_cache: dict[bytes, np.ndarray] = {}
 
     # ------------------------------------------------------------------ set-up
@@ -1076,12 +1080,17 @@ class PlateModel:
 
     # ------------------------------------------------------------------ stepping
     def _step_factors(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Cayley factors and interleaved real input gains for a step dt (cached)."""
-        cached = self._step_cache.get(dt)
+        """Cayley factors and interleaved real input gains for a step dt (cached).
+
+        The split comes from :func:`fmu_common.host_steps.substeps`: a step within
+        rounding of ``m dt_max`` gets the factors of ``m`` sub-steps of exactly
+        ``dt_max``, whatever the host's time arithmetic (``docs/hosts.md``, section 3).
+        The cache is keyed on the split, so such steps share one entry.
+        """
+        m, h = substeps(dt, self.dt_max)
+        cached = self._step_cache.get((m, h))
         if cached is not None:
             return cached
-        m = max(1, math.ceil(dt / self.dt_max * (1.0 - 1e-12)))
-        h = dt / m
         den = 1.0 - 0.5 * h * self._lam
         if np.abs(den).min() < 1e-12:
             raise PlateInputError(f"step {dt!r} hits a pole of the trapezoidal rule (h lam = 2)")
@@ -1098,7 +1107,7 @@ class PlateModel:
         G_re[:, 1::2] = G.imag
         if len(self._step_cache) >= 8:
             self._step_cache.clear()
-        self._step_cache[dt] = (R, G_re)
+        self._step_cache[(m, h)] = (R, G_re)
         return R, G_re
 
     @blas_single
