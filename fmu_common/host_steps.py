@@ -2,8 +2,8 @@
 
 Hosts pass a communication step that is the nominal step only up to rounding: libcosim
 and many masters pass the difference of two double time points, ``t_k+1 - t_k``, which
-past t = 8 s at 1 ms differs from 1e-3 by up to 1.8e-12 relative (``docs/hosts.md``,
-section 2). Every comparison of a host's step size with a nominal one in both FMUs goes
+in a 10 s run at 1 ms differs from 1e-3 by up to 1.2e-12 relative, growing linearly
+with the number of steps (``docs/hosts.md``, section 2). Every comparison of a host's step size with a nominal one in both FMUs goes
 through this module, so such jitter changes neither the plate's sub-step count nor the
 controller's discretization:
 
@@ -18,8 +18,9 @@ from __future__ import annotations
 
 import math
 
-#: Relative tolerance on a host's step (docs/hosts.md, section 3): 500 times the largest
-#: jitter measured for a 10^4-step run at 1 ms, and far below any deliberate change of step.
+#: Relative tolerance on a host's step (docs/hosts.md, section 3): 800 times the largest
+#: jitter of a 10 s run at 1 ms, above the jitter of any run shorter than 2^13 s at 1 ms,
+#: and far below any deliberate change of step.
 STEP_RTOL = 1e-9
 
 

@@ -180,7 +180,7 @@ def test_default_closed_loop_is_the_same_in_three_hosts(project_fmus):
     """libcosim, cosim.master (Jacobi) and a plain fmpy loop, the default loop, 1 ms, 10 s.
 
     Tolerance 1e-9 of each output family's largest magnitude: the hosts differ only in how
-    they pass time (step sizes jitter by up to 2e-12 relative), which the FMUs snap away
+    they pass time (step sizes jitter by up to 1.2e-12 relative), which the FMUs snap away
     (docs/hosts.md); what remains is summation order, orders of magnitude below it.
     """
     pytest.importorskip("libcosimpy")
