@@ -5,7 +5,9 @@
 - :mod:`fmu_common.contract`: the build-time sizes (stations, field rows), the station
   and field grids, and the names, descriptions and units of every exchanged variable;
 - :mod:`fmu_common.fmi_guard` and :mod:`fmu_common.state_bytes`: the host-facing guard
-  of the pythonfmu slaves and the plain-array FMU state format.
+  of the pythonfmu slaves and the plain-array FMU state format;
+- :mod:`fmu_common.host_steps`: host step sizes compared up to the rounding of the
+  host's time arithmetic (``docs/hosts.md``).
 
 Both FMUs bundle this package (``build_fmus.py``); importing it does not import pythonfmu
 (only :mod:`fmu_common.fmi_guard` does).

@@ -26,13 +26,15 @@ def run_libcosim(fmus: Mapping[str, Path], step: float, times: Sequence[float]) 
     """
     from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy.CosimSlave import CosimLocalSlave
 
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-
     log_output_level(CosimLogLevel.WARNING)
-    ns = lambda t: int(round(t * 1e9))  # noqa: E731
+
+    def ns(t: float) -> int:
+        return int(round(t * 1e9))
+
     ex = CosimExecution.from_step_size(ns(step))
     index = {name: ex.add_local_slave(CosimLocalSlave(fmu_path=str(fmus[name]), instance_name=name))
              for name in ("ElasticPlate", "PlateController")}
