@@ -118,11 +118,13 @@ def test_variables_follow_the_contract(fmu_path, md):
                                                                              "Boolean", "false")
     assert md.coSimulation.modelIdentifier == "ElasticPlate"
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
-    # every ScalarVariable declares causality, variability and initial, and says what it is
+    # every ScalarVariable declares causality, variability and, except the inputs (FMI 2.0
+    # allows none there, docs/hosts.md section 5), initial, and says what it is
     with zipfile.ZipFile(fmu_path) as zf:
         root = ET.fromstring(zf.read("modelDescription.xml"))
     for sv in root.iter("ScalarVariable"):
-        assert {"causality", "variability", "initial"} <= set(sv.attrib), sv.get("name")
+        assert {"causality", "variability"} <= set(sv.attrib), sv.get("name")
+        assert ("initial" in sv.attrib) == (sv.get("causality") != "input"), sv.get("name")
         desc = sv.get("description", "")
         assert ("(" in desc or "[" in desc) and len(desc) > 20, sv.get("name")  # meaning plus units
 
