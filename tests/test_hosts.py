@@ -147,13 +147,14 @@ def test_builder_refuses_a_model_description_that_breaks_the_table(project_fmus,
 # --------------------------------------------------------------------------- libcosim
 LOAD_IN_LIBCOSIM = textwrap.dedent("""
     import sys
+    from pathlib import Path
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimSlave import CosimLocalSlave
     log_output_level(CosimLogLevel.WARNING)
     ex = CosimExecution.from_step_size(10**6)
     for path in sys.argv[1:]:
-        ex.add_local_slave(CosimLocalSlave(fmu_path=path, instance_name=path.rsplit("/", 1)[-1][:-4]))
+        ex.add_local_slave(CosimLocalSlave(fmu_path=path, instance_name=Path(path).stem))
     print("loaded", ex.num_slaves())
 """)
 
