@@ -182,7 +182,8 @@ def test_default_closed_loop_is_the_same_in_three_hosts(project_fmus):
 
     Tolerance 1e-9 of each output family's largest magnitude: the hosts differ only in how
     they pass time (step sizes jitter by up to 1.2e-12 relative), which the FMUs snap away
-    (docs/hosts.md); what remains is summation order, orders of magnitude below it.
+    (docs/hosts.md, section 3, where the three agree bit for bit); the margin allows for a
+    host's own summation order. ``alpha_x`` (zero at the free edge) must then be exactly zero.
     """
     pytest.importorskip("libcosimpy")
     from cosim.master import run_cosimulation
