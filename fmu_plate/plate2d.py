@@ -75,7 +75,7 @@ from .initial import (
     smooth_initial_fields,
 )
 from fmu_common.blas import blas_single, single_threaded_blas
-from fmu_common.host_steps import substeps
+from fmu_common.host_steps import same_step, substeps
 from fmu_common.parameters import ParameterError, PlateParameters, check_int, check_nonnegative
 from fmu_common.contract import EDGE_MEASUREMENTS
 
@@ -1086,10 +1086,15 @@ class PlateModel:
         The split comes from :func:`fmu_common.host_steps.substeps`: a step within
         rounding of ``m dt_max`` gets the factors of ``m`` sub-steps of exactly
         ``dt_max``, whatever the host's time arithmetic (``docs/hosts.md``, section 3).
-        The cache is keyed on the split, so such steps share one entry.
+        The cache is keyed on the split, so such steps share one entry; any other
+        step within rounding of a cached sub-step (``same_step``) reuses that entry,
+        so a jittered host step that is no multiple of ``dt_max`` costs no new
+        factors either (it then differs from the exact step by the jitter, 1e-12).
         """
         m, h = substeps(dt, self.dt_max)
         cached = self._step_cache.get((m, h))
+        if cached is None:
+            cached = next((f for (mk, hk), f in self._step_cache.items() if mk == m and same_step(h, hk)), None)
         if cached is not None:
             return cached
         den = 1.0 - 0.5 * h * self._lam

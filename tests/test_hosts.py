@@ -57,6 +57,17 @@ def test_plate_step_factors_are_bit_identical_for_jittered_steps():
     np.testing.assert_array_equal(model._step_factors(2 * DT)[1], G2)
 
 
+def test_plate_reuses_its_factors_for_jittered_steps_off_the_multiples():
+    """A step that is no multiple of dt_max (0.5 ms) keeps the factors of the first such step."""
+    model = PlateModel(PlateParameters(), PlateGrid(nx=2, x_order=2, ny_per_station=1, stations=5), dt_max=DT)
+    half = 0.5 * DT
+    R, G = model._step_factors(half)
+    for h in np.unique((K + 1) * half - K * half):
+        Rh, Gh = model._step_factors(float(h))
+        assert Rh is R and Gh is G
+    assert model._step_factors(half * (1 + 1e-6))[0] is not R  # a real change of step gets its own factors
+
+
 def test_controller_keeps_its_discretization_for_jittered_steps():
     assert all(same_step(float(h), DT) for h in JITTERED)
     assert not same_step(DT * (1 + 10 * STEP_RTOL), DT)
