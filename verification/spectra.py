@@ -23,7 +23,8 @@ from fmu_controller.state_feedback import StateFeedbackLaw
 from fmu_common.parameters import PlateParameters
 from verification.closed_loop import closed_loop, plant_measurement
 
-__all__ = ["SpectrumCase", "closed_loop_abscissa", "output_feedback"]
+__all__ = ["SpectrumCase", "closed_loop_abscissa", "output_feedback", "sampled_closed_loop", "sampled_abscissa",
+           "controller_step", "delayed_sampled_loop", "worst_eigenvalue", "ORDERING_DELAY"]
 
 #: The two designs: the paper's (free-edge measurements) and the collocated one.
 DESIGNS = {"paper": "corrected", "collocated": "collocated"}
@@ -125,3 +126,86 @@ def sampled_abscissa(case: SpectrumCase, dt: float, params: PlateParameters | No
     plant = RiemannPlant(RiemannModel(params, case.n), nx=case.plant_nx, input="physical")
     mu = np.linalg.eigvals(sampled_closed_loop(of, plant, dt))
     return float(np.log(np.abs(mu).max()) / dt)
+
+
+# ---------------------------------------------------------------------------------------------
+# the sampled loop on the non-dissipative plant, with ordering and delay (docs/collocated.md, section 9)
+# ---------------------------------------------------------------------------------------------
+#: Communication steps of delay that each master ordering puts between a sample and the
+#: controller: Gauss-Seidel (plant first) none, Jacobi one (docs/collocated.md, section 9).
+ORDERING_DELAY = {"gauss-seidel": 0, "jacobi": 1}
+
+
+def controller_step(of: OutputFeedback) -> tuple[np.ndarray, np.ndarray, slice]:
+    """The sampled controller as ``xc+ = Ac xc + Bc y+``, ``U = xc[iu]`` (the load it holds).
+
+    ``xc = [s_observer; y_prev; U]`` and ``y+`` the new measurement, formed with ``U``
+    (:attr:`OutputFeedback.step_matrix`, ``x1_extrapolation`` included).
+    """
+    ob = of.observer
+    no, nm = ob.n_state, ob.n_meas
+    S = of.step_matrix                    # [s_o+; U+] = S [s_o; y_prev; y+; U]
+    n = no + nm + 3
+    io, iy, iu = slice(0, no), slice(no, no + nm), slice(no + nm, n)
+    Ac, Bc = np.zeros((n, n)), np.zeros((n, nm))
+    for rows, part in ((io, S[:no]), (iu, S[no:])):
+        Ac[rows, io] = part[:, :no]
+        Ac[rows, iy] = part[:, no:no + nm]
+        Ac[rows, iu] = part[:, no + 2 * nm:]
+        Bc[rows] = part[:, no + nm:no + 2 * nm]
+    Bc[iy] = np.eye(nm)
+    return Ac, Bc, iu
+
+
+def delayed_sampled_loop(controller: tuple[np.ndarray, np.ndarray, slice], plant, dt: float,
+                         delay: int, form_with: str = "held") -> np.ndarray:
+    """One-step map of the sampled loop with ``delay`` communication steps on the measurement.
+
+    ``controller`` is ``(Ac, Bc, iu)`` of :func:`controller_step` (or of a variant with more
+    states), discretized for ``dt``; ``plant`` has :meth:`propagator` and the measurement
+    rows ``Cm``, ``Dm`` (:class:`verification.edge_plant.FEMEdgePlant`). State
+    ``[s_plant; xc; r_1 .. r_delay]``, ``r_i = Cm s`` of ``i`` samples ago. The plant steps
+    exactly with the controller's ``U`` held; the controller then receives the plant's
+    edge values of ``delay`` steps ago and forms ``y`` with its own held ``U`` (as the
+    controller FMU does). ``delay = 0`` is Gauss-Seidel, 1 Jacobi; a delay on the loads
+    gives the same loop (the delays commute around it). ``form_with="plant"`` forms ``y``
+    with the load the plant held while the sample was taken (a controller that knows
+    the delay), instead of its own last output.
+    """
+    if form_with not in ("held", "plant"):
+        raise ValueError(f"form_with = {form_with!r} must be 'held' or 'plant'")
+    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
+        raise ValueError(f"delay = {delay!r} must be an integer >= 0")
+    Ac, Bc, iu = controller
+    Phi, Gam = plant.propagator(dt)
+    Cm, Dm = plant.Cm, plant.Dm
+    npl, nc, nm = plant.n_state, Ac.shape[0], Cm.shape[0]
+    ip, ic = slice(0, npl), slice(npl, npl + nc)
+    U = slice(npl + iu.start, npl + iu.stop)
+    ir = [slice(npl + nc + i * nm, npl + nc + (i + 1) * nm) for i in range(delay)]
+    size = npl + nc + delay * nm
+    new_edge = np.zeros((nm, size))       # Cm s+ = Cm (Phi s + Gam U)
+    new_edge[:, ip], new_edge[:, U] = Cm @ Phi, Cm @ Gam
+    if form_with == "plant":
+        new_edge[:, U] += Dm              # formed with the load the plant held over the step
+    y = new_edge.copy() if delay == 0 else np.zeros((nm, size))
+    if delay:
+        y[:, ir[-1]] = np.eye(nm)
+    if form_with == "held":
+        y[:, U] += Dm                     # formed with the controller's held U
+    T = np.zeros((size, size))
+    T[ip, ip], T[ip, U] = Phi, Gam
+    T[ic, ic] = Ac
+    T[ic] += Bc @ y
+    if delay:
+        T[ir[0]] = new_edge
+        for a, b in zip(ir[1:], ir[:-1]):
+            T[a, b] = np.eye(nm)
+    return T
+
+
+def worst_eigenvalue(T: np.ndarray, dt: float) -> tuple[float, float]:
+    """``(ln|mu| / dt, |arg mu| / dt)`` of the largest-modulus eigenvalue of a one-step map."""
+    mu = np.linalg.eigvals(T)
+    k = int(np.argmax(np.abs(mu)))
+    return float(np.log(abs(mu[k])) / dt), float(abs(np.angle(mu[k])) / dt)

@@ -1,0 +1,105 @@
+"""The delay sweep of ``docs/collocated.md`` section 9: sampled loops on the non-dissipative plant.
+
+For each case: the collocated output feedback of one mode (observer ``observer_nx`` cells,
+``x1_extrapolation = 0.5`` as the controller's default), optionally with the roll-off of
+:mod:`fmu_controller.x1_rolloff`, closed through :class:`verification.edge_plant.FEMEdgePlant`
+sampled at ``dt`` with ``delay`` communication steps (0: Gauss-Seidel, 1: Jacobi, more: an
+extra delay). The result is the worst eigenvalue of the one-step map: its growth rate
+``ln|mu| / dt`` [1/s] and its frequency ``|arg mu| / dt`` [rad/s].
+
+Run ``python -m verification.delay_sweep --json > rows.json`` (every row as JSON lines).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass
+
+from fmu_common.parameters import PlateParameters
+from fmu_controller.output_feedback import OutputFeedback
+from fmu_controller.x1_rolloff import rolloff_step
+from verification.edge_plant import EdgePlantSpec, FEMEdgePlant
+from verification.spectra import SpectrumCase, delayed_sampled_loop, output_feedback, worst_eigenvalue
+
+__all__ = ["DelayCase", "delay_growth", "main"]
+
+
+@dataclass(frozen=True)
+class DelayCase:
+    """One sampled loop of the sweep.
+
+    Parameters
+    ----------
+    n : int
+        Spanwise mode.
+    delta : float
+        Assigned rate (all three components).
+    nel : int
+        Plant elements (degree 4: node spacing ``1/(4 nel)``; 12, 25, 50, 100 are about
+        1x, 2x, 4x, 8x the 50-cell observer's resolution).
+    delay : int
+        Communication steps between a sample and the controller (0 Gauss-Seidel, 1 Jacobi).
+    wc : float
+        Roll-off corner [rad/s] (``inf``: the collocated law, 0: the estimate alone).
+    order : int
+        Roll-off order.
+    """
+
+    n: int
+    delta: float
+    nel: int
+    delay: int
+    wc: float = math.inf
+    order: int = 1
+    observer_nx: int = 50
+    l: float = 20.0
+    dt: float = 1e-3
+    time: str = "exact"
+
+
+def delay_growth(case: DelayCase, params: PlateParameters | None = None) -> tuple[float, float]:
+    """``(growth [1/s], frequency [rad/s])`` of the worst eigenvalue of ``case``'s loop."""
+    params = PlateParameters() if params is None else params
+    of = output_feedback(params, SpectrumCase("collocated", case.n, case.delta, case.observer_nx,
+                                              case.observer_nx, case.l))
+    of = OutputFeedback(of.observer, of.Kz, of.Ky, of.Kx, x1_extrapolation=0.5)
+    of.observer.discretize(case.dt, of.observer.hold)
+    of._build_step()
+    plant = FEMEdgePlant(params, case.n, EdgePlantSpec(case.nel, time=case.time))
+    T = delayed_sampled_loop(rolloff_step(of, case.wc, case.order), plant, case.dt, case.delay)
+    return worst_eigenvalue(T, case.dt)
+
+
+def _cases(args) -> list[DelayCase]:
+    out = []
+    for n in args.n:
+        for delta in args.delta:
+            for nel in args.nel:
+                for d in args.delay:
+                    for wc in args.wc:
+                        out.append(DelayCase(n, delta, nel, d, wc, args.order))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: the product of the given lists, one JSON line per case."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, nargs="+", default=[1])
+    ap.add_argument("--delta", type=float, nargs="+", default=[1, 2, 3, 4, 5])
+    ap.add_argument("--nel", type=int, nargs="+", default=[12, 25, 50])
+    ap.add_argument("--delay", type=int, nargs="+", default=[0, 1, 2, 3])
+    ap.add_argument("--wc", type=float, nargs="+", default=[math.inf])
+    ap.add_argument("--order", type=int, default=1)
+    args = ap.parse_args(argv)
+    for case in _cases(args):
+        g, f = delay_growth(case)
+        row = {k: v for k, v in asdict(case).items()} | {"growth": g, "frequency": f}
+        row["wc"] = str(row["wc"])
+        print(json.dumps(row), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
