@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass
 
 from fmu_common.parameters import PlateParameters
 from fmu_controller.output_feedback import OutputFeedback
-from fmu_controller.x1_rolloff import rolloff_step
+from verification.x1_rolloff import rolloff_step
 from verification.edge_plant import EdgePlantSpec, FEMEdgePlant
 from verification.spectra import SpectrumCase, delayed_sampled_loop, output_feedback, worst_eigenvalue
 

@@ -1,4 +1,4 @@
-"""Roll-off of the collocated law's measured outgoing wave above a corner frequency.
+"""Roll-off of the collocated law's measured outgoing wave above a corner frequency (experiment).
 
 The collocated law (``docs/collocated.md``, section 4) cancels the reflection at x = 1
 with the measured ``Y(1)``. Fed back one communication step late (Jacobi ordering, or any
@@ -23,7 +23,7 @@ import numpy as np
 
 from fmu_common.parameters import ParameterError
 
-from .output_feedback import OutputFeedback
+from fmu_controller.output_feedback import OutputFeedback
 
 __all__ = ["rolloff_step", "check_corner"]
 

@@ -1,0 +1,67 @@
+"""The sampled loop on the non-dissipative plant with ordering delay (docs/collocated.md, section 9).
+
+Plant: the degree-4 finite-element mode of 12 elements (48 node intervals, the resolution of
+the 50-cell observer), exact zero-order hold at 1 ms; n = 1, delta = 1, l = 20,
+``x1_extrapolation = 0.5``. The bounds sit between the measured values of section 9 and
+the thresholds that matter, so a change of mechanism fails them.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fmu_common.parameters import PlateParameters
+from verification.delay_sweep import DelayCase, delay_growth
+from verification.edge_plant import EdgePlantSpec, FEMEdgePlant
+from verification.spectra import SpectrumCase, controller_step, output_feedback
+from verification.x1_rolloff import rolloff_step
+from fmu_controller.output_feedback import OutputFeedback
+
+DT = 1e-3
+
+
+def test_edge_plant_open_loop_grows_at_the_plates_rate():
+    # docs/model.md, section 2.4: theta/(2 eps) = 0.0095 (FEM 0.009500 at 10..40 elements);
+    # the exact step keeps it to rounding, 1e-3 relative allows the coarse grid's 1e-6 shift
+    g = FEMEdgePlant(PlateParameters(), 1, EdgePlantSpec(12)).open_loop_abscissa(DT)
+    np.testing.assert_allclose(g, 0.0095, rtol=1e-3)
+
+
+def test_trapezoidal_plant_conserves_energy_without_flow():
+    # theta = xi = 0: the Cayley map of a conservative system is unitary in the energy
+    # norm, so every |mu| = 1 to rounding (1e-9 allows the dense solve's error)
+    p = PlateParameters().replace(theta=0.0, xi=0.0)
+    Phi, _ = FEMEdgePlant(p, 1, EdgePlantSpec(12, time="trapezoid")).propagator(DT)
+    np.testing.assert_allclose(np.abs(np.linalg.eigvals(Phi)), 1.0, atol=1e-9)
+
+
+def test_infinite_corner_is_the_collocated_step():
+    of = output_feedback(PlateParameters(), SpectrumCase("collocated", 1, 1.0, 50, 50))
+    of = OutputFeedback(of.observer, of.Kz, of.Ky, of.Kx, 0.5)
+    of.observer.discretize(DT, of.observer.hold)
+    of._build_step()
+    a, b = controller_step(of), rolloff_step(of, math.inf)
+    # the same products in another order: equal to rounding of the largest gain
+    np.testing.assert_allclose(b[0], a[0], rtol=0, atol=1e-12 * np.abs(a[0]).max())
+    np.testing.assert_allclose(b[1], a[1], rtol=0, atol=1e-12 * np.abs(a[1]).max())
+
+
+def test_gauss_seidel_grows_no_faster_than_the_open_plate():
+    g, _ = delay_growth(DelayCase(1, 1.0, 12, delay=0))
+    assert g < 0.0105          # measured -0.0021 (135 rad/s)
+
+
+@pytest.mark.parametrize("delay, floor", [(1, 10.0), (2, 50.0)])
+def test_one_or_two_steps_of_delay_blow_the_collocated_law_up(delay, floor):
+    # measured +22.3 /s at 881 rad/s (Jacobi) and +127.5 /s at 705 rad/s: a mode at the edge x = 1
+    g, f = delay_growth(DelayCase(1, 1.0, 12, delay=delay))
+    assert g > floor and f > 500.0
+
+
+@pytest.mark.parametrize("delay", [1, 2])
+def test_the_estimate_in_the_law_leaves_a_slow_growth_only(delay):
+    # measured +0.088 / +0.100 /s at 141 rad/s: no fast blow-up, but above the 0.05 bound
+    g, f = delay_growth(DelayCase(1, 1.0, 12, delay=delay, wc=0.0))
+    assert 0.05 < g < 0.2 and 100.0 < f < 200.0
