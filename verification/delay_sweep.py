@@ -7,7 +7,10 @@ sampled at ``dt`` with ``delay`` communication steps (0: Gauss-Seidel, 1: Jacobi
 extra delay). The result is the worst eigenvalue of the one-step map: its growth rate
 ``ln|mu| / dt`` [1/s] and its frequency ``|arg mu| / dt`` [rad/s].
 
-Run ``python -m verification.delay_sweep --json > rows.json`` (every row as JSON lines).
+Run ``python -m verification.delay_sweep [--n ..] [--delta ..] [--nel ..] [--delay ..] [--wc ..]``
+(one JSON line per case). ``--plate NX ORDERING`` instead runs the 2-D plate in process with the
+FMUs' numerics (``plate_studies.inprocess.exchange_step``), the controller's law replaced by the
+roll-off of ``--wc`` (:func:`plate_run`).
 """
 from __future__ import annotations
 
@@ -17,13 +20,15 @@ import math
 import sys
 from dataclasses import asdict, dataclass
 
+import numpy as np
+
 from fmu_common.parameters import PlateParameters
 from fmu_controller.output_feedback import OutputFeedback
 from verification.x1_rolloff import rolloff_step
 from verification.edge_plant import EdgePlantSpec, FEMEdgePlant
 from verification.spectra import SpectrumCase, delayed_sampled_loop, output_feedback, worst_eigenvalue
 
-__all__ = ["DelayCase", "delay_growth", "main"]
+__all__ = ["DelayCase", "delay_growth", "plate_run", "main"]
 
 
 @dataclass(frozen=True)
@@ -72,6 +77,47 @@ def delay_growth(case: DelayCase, params: PlateParameters | None = None) -> tupl
     return worst_eigenvalue(T, case.dt)
 
 
+def plate_run(nx: int, ordering: str, wc: float, delta: float, stop: float, smooth: bool,
+              l: float = 20.0) -> dict:
+    """The plate (``nx`` quartic elements in x) with N = 3 and the roll-off law, in process.
+
+    Each mode's law rows of ``step_matrix`` are replaced by :func:`rolloff_step`'s (``wc = 0``
+    or ``inf`` only: no filter state, so the controller's realization is unchanged). From the
+    filtered paper state (``ic_filter``) or the smooth one; ``E(t)/E(0)`` every 0.5 s, or the
+    time of the refused step.
+    """
+    from fmu_controller.controller import ControllerSettings, PlateControllerCore
+    from fmu_plate.initial import IC_FILTER_CUTOFF
+    from fmu_plate.plate2d import PlateBlowUpError, PlateGrid, PlateModel
+    from plate_studies.inprocess import exchange_step
+
+    if 0.0 < wc < math.inf:
+        raise ValueError("plate_run takes wc = 0 or inf (a finite corner needs filter states)")
+    s = ControllerSettings(delta=(delta,) * 3, l=(l,) * 3)
+    core = PlateControllerCore(s, dt=1e-3)
+    for md in core.modes:
+        Ac, Bc, iu = rolloff_step(md, wc)
+        no, nm = md.observer.n_state, md.observer.n_meas
+        S = md.step_matrix.copy()
+        S[no:] = np.hstack([Ac[iu, :no], Ac[iu, no:no + nm], Bc[iu], Ac[iu, iu]])
+        md.step_matrix = S
+    core.reset()
+    plant = PlateModel(PlateParameters(), PlateGrid(nx=nx, stations=s.stations), dt_max=1e-3)
+    st = plant.initial_state(1.0, smooth=smooth, ic_filter=None if smooth else IC_FILTER_CUTOFF)
+    e0 = plant.energy(st)
+    y = plant.edge_measurements(st)
+    u = core.start(y)
+    out = {"nx": nx, "ordering": ordering, "wc": str(wc), "delta": delta, "smooth": smooth, "E": []}
+    try:
+        for k in range(1, int(round(stop / 1e-3)) + 1):
+            st, y, u = exchange_step(plant, core, st, y, u, 1e-3, ordering)
+            if k % 500 == 0:
+                out["E"].append((k * 1e-3, plant.energy(st) / e0))
+    except PlateBlowUpError:
+        out["refused_at"] = st.t
+    return out
+
+
 def _cases(args) -> list[DelayCase]:
     out = []
     for n in args.n:
@@ -92,7 +138,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--delay", type=int, nargs="+", default=[0, 1, 2, 3])
     ap.add_argument("--wc", type=float, nargs="+", default=[math.inf])
     ap.add_argument("--order", type=int, default=1)
+    ap.add_argument("--plate", nargs=2, metavar=("NX", "ORDERING"))
+    ap.add_argument("--stop", type=float, default=10.0)
+    ap.add_argument("--smooth", action="store_true")
     args = ap.parse_args(argv)
+    if args.plate:
+        for wc in args.wc:
+            for delta in args.delta:
+                print(json.dumps(plate_run(int(args.plate[0]), args.plate[1], wc, delta, args.stop, args.smooth)),
+                      flush=True)
+        return 0
     for case in _cases(args):
         g, f = delay_growth(case)
         row = {k: v for k, v in asdict(case).items()} | {"growth": g, "frequency": f}
