@@ -13,19 +13,35 @@ import numpy as np
 import pytest
 
 from fmu_common.parameters import PlateParameters
-from verification.delay_sweep import DelayCase, delay_growth
 from verification.edge_plant import EdgePlantSpec, FEMEdgePlant
-from verification.spectra import SpectrumCase, controller_step, output_feedback
+from verification.spectra import (SpectrumCase, controller_step, delayed_sampled_loop, output_feedback,
+                                  worst_eigenvalue)
 from verification.x1_rolloff import rolloff_step
 from fmu_controller.output_feedback import OutputFeedback
 
 DT = 1e-3
 
 
-def test_edge_plant_open_loop_grows_at_the_plates_rate():
+@pytest.fixture(scope="module")
+def loop():
+    """The collocated feedback (n = 1, delta = 1, observer 50, c = 0.5) and the 12-element plant."""
+    of = output_feedback(PlateParameters(), SpectrumCase("collocated", 1, 1.0, 50, 50))
+    of = OutputFeedback(of.observer, of.Kz, of.Ky, of.Kx, 0.5)
+    of.observer.discretize(DT, of.observer.hold)
+    of._build_step()
+    return of, FEMEdgePlant(PlateParameters(), 1, EdgePlantSpec(12))
+
+
+def growth(loop, delay: int, wc: float = math.inf) -> tuple[float, float]:
+    of, plant = loop
+    T = delayed_sampled_loop(rolloff_step(of, wc), plant, DT, delay)
+    return worst_eigenvalue(np.linalg.eigvals(T), DT)
+
+
+def test_edge_plant_open_loop_grows_at_the_plates_rate(loop):
     # docs/model.md, section 2.4: theta/(2 eps) = 0.0095 (FEM 0.009500 at 10..40 elements);
     # the exact step keeps it to rounding, 1e-3 relative allows the coarse grid's 1e-6 shift
-    g = FEMEdgePlant(PlateParameters(), 1, EdgePlantSpec(12)).open_loop_abscissa(DT)
+    g = loop[1].open_loop_abscissa(DT)
     np.testing.assert_allclose(g, 0.0095, rtol=1e-3)
 
 
@@ -37,31 +53,29 @@ def test_trapezoidal_plant_conserves_energy_without_flow():
     np.testing.assert_allclose(np.abs(np.linalg.eigvals(Phi)), 1.0, atol=1e-9)
 
 
-def test_infinite_corner_is_the_collocated_step():
-    of = output_feedback(PlateParameters(), SpectrumCase("collocated", 1, 1.0, 50, 50))
-    of = OutputFeedback(of.observer, of.Kz, of.Ky, of.Kx, 0.5)
-    of.observer.discretize(DT, of.observer.hold)
-    of._build_step()
+def test_infinite_corner_is_the_collocated_step(loop):
+    of = loop[0]
     a, b = controller_step(of), rolloff_step(of, math.inf)
     # the same products in another order: equal to rounding of the largest gain
     np.testing.assert_allclose(b[0], a[0], rtol=0, atol=1e-12 * np.abs(a[0]).max())
     np.testing.assert_allclose(b[1], a[1], rtol=0, atol=1e-12 * np.abs(a[1]).max())
 
 
-def test_gauss_seidel_grows_no_faster_than_the_open_plate():
-    g, _ = delay_growth(DelayCase(1, 1.0, 12, delay=0))
+def test_gauss_seidel_grows_no_faster_than_the_open_plate(loop):
+    g, _ = growth(loop, 0)
     assert g < 0.0105          # measured -0.0021 (135 rad/s)
 
 
 @pytest.mark.parametrize("delay, floor", [(1, 10.0), (2, 50.0)])
-def test_one_or_two_steps_of_delay_blow_the_collocated_law_up(delay, floor):
+def test_one_or_two_steps_of_delay_blow_the_collocated_law_up(loop, delay, floor):
     # measured +22.3 /s at 881 rad/s (Jacobi) and +127.5 /s at 705 rad/s: a mode at the edge x = 1
-    g, f = delay_growth(DelayCase(1, 1.0, 12, delay=delay))
+    g, f = growth(loop, delay)
     assert g > floor and f > 500.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("delay", [1, 2])
-def test_the_estimate_in_the_law_leaves_a_slow_growth_only(delay):
+def test_the_estimate_in_the_law_leaves_a_slow_growth_only(loop, delay):
     # measured +0.088 / +0.100 /s at 141 rad/s: no fast blow-up, but above the 0.05 bound
-    g, f = delay_growth(DelayCase(1, 1.0, 12, delay=delay, wc=0.0))
+    g, f = growth(loop, delay, wc=0.0)
     assert 0.05 < g < 0.2 and 100.0 < f < 200.0

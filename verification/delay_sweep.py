@@ -28,7 +28,7 @@ from verification.x1_rolloff import rolloff_step
 from verification.edge_plant import EdgePlantSpec, FEMEdgePlant
 from verification.spectra import SpectrumCase, delayed_sampled_loop, output_feedback, worst_eigenvalue
 
-__all__ = ["DelayCase", "delay_growth", "plate_run", "main"]
+__all__ = ["DelayCase", "delay_spectrum", "delay_growth", "band_rate", "plate_run", "main"]
 
 
 @dataclass(frozen=True)
@@ -64,8 +64,8 @@ class DelayCase:
     time: str = "exact"
 
 
-def delay_growth(case: DelayCase, params: PlateParameters | None = None) -> tuple[float, float]:
-    """``(growth [1/s], frequency [rad/s])`` of the worst eigenvalue of ``case``'s loop."""
+def delay_spectrum(case: DelayCase, params: PlateParameters | None = None) -> np.ndarray:
+    """Eigenvalues of ``case``'s one-step map."""
     params = PlateParameters() if params is None else params
     of = output_feedback(params, SpectrumCase("collocated", case.n, case.delta, case.observer_nx,
                                               case.observer_nx, case.l))
@@ -74,7 +74,19 @@ def delay_growth(case: DelayCase, params: PlateParameters | None = None) -> tupl
     of._build_step()
     plant = FEMEdgePlant(params, case.n, EdgePlantSpec(case.nel, time=case.time))
     T = delayed_sampled_loop(rolloff_step(of, case.wc, case.order), plant, case.dt, case.delay)
-    return worst_eigenvalue(T, case.dt)
+    return np.linalg.eigvals(T)
+
+
+def delay_growth(case: DelayCase, params: PlateParameters | None = None) -> tuple[float, float]:
+    """``(growth [1/s], frequency [rad/s])`` of the worst eigenvalue of ``case``'s loop."""
+    return worst_eigenvalue(delay_spectrum(case, params), case.dt)
+
+
+def band_rate(mu: np.ndarray, dt: float, below: float = 30.0) -> float:
+    """Largest ``ln|mu| / dt`` among the eigenvalues below ``below`` rad/s: the rate the
+    assigned delta becomes (``docs/collocated.md``, section 9.4, the trade)."""
+    f = np.abs(np.angle(mu)) / dt
+    return float(np.log(np.abs(mu[f < below])).max() / dt)
 
 
 def plate_run(nx: int, ordering: str, wc: float, delta: float, stop: float, smooth: bool,
@@ -149,8 +161,9 @@ def main(argv: list[str] | None = None) -> int:
                       flush=True)
         return 0
     for case in _cases(args):
-        g, f = delay_growth(case)
-        row = {k: v for k, v in asdict(case).items()} | {"growth": g, "frequency": f}
+        mu = delay_spectrum(case)
+        g, f = worst_eigenvalue(mu, case.dt)
+        row = asdict(case) | {"growth": g, "frequency": f, "rate_below_30": band_rate(mu, case.dt)}
         row["wc"] = str(row["wc"])
         print(json.dumps(row), flush=True)
     return 0

@@ -6,6 +6,12 @@ on an observer of ``observer_nx`` cells. With ``plant_nx > observer_nx`` the pla
 carries content the observer does not resolve: the robustness test of
 ``docs/collocated.md`` (section 6). The loop is closed in continuous time
 (:meth:`OutputFeedback.closed_loop`); the spectral abscissa is the slowest decay rate.
+
+:func:`sampled_closed_loop` is the same loop sampled at the communication step (Gauss-Seidel).
+:func:`delayed_sampled_loop` samples a controller (:func:`controller_step`) with a plant that
+provides its own propagator and the controller FMU's measurement rows
+(:class:`verification.edge_plant.FEMEdgePlant`, which damps nothing), with a delay of whole
+steps: the Jacobi ordering and extra delays of ``docs/collocated.md``, section 9.
 """
 from __future__ import annotations
 
@@ -24,7 +30,7 @@ from fmu_common.parameters import PlateParameters
 from verification.closed_loop import closed_loop, plant_measurement
 
 __all__ = ["SpectrumCase", "closed_loop_abscissa", "output_feedback", "sampled_closed_loop", "sampled_abscissa",
-           "controller_step", "delayed_sampled_loop", "worst_eigenvalue", "ORDERING_DELAY"]
+           "controller_step", "delayed_sampled_loop", "worst_eigenvalue"]
 
 #: The two designs: the paper's (free-edge measurements) and the collocated one.
 DESIGNS = {"paper": "corrected", "collocated": "collocated"}
@@ -131,11 +137,6 @@ def sampled_abscissa(case: SpectrumCase, dt: float, params: PlateParameters | No
 # ---------------------------------------------------------------------------------------------
 # the sampled loop on the non-dissipative plant, with ordering and delay (docs/collocated.md, section 9)
 # ---------------------------------------------------------------------------------------------
-#: Communication steps of delay that each master ordering puts between a sample and the
-#: controller: Gauss-Seidel (plant first) none, Jacobi one (docs/collocated.md, section 9).
-ORDERING_DELAY = {"gauss-seidel": 0, "jacobi": 1}
-
-
 def controller_step(of: OutputFeedback) -> tuple[np.ndarray, np.ndarray, slice]:
     """The sampled controller as ``xc+ = Ac xc + Bc y+``, ``U = xc[iu]`` (the load it holds).
 
@@ -204,8 +205,7 @@ def delayed_sampled_loop(controller: tuple[np.ndarray, np.ndarray, slice], plant
     return T
 
 
-def worst_eigenvalue(T: np.ndarray, dt: float) -> tuple[float, float]:
-    """``(ln|mu| / dt, |arg mu| / dt)`` of the largest-modulus eigenvalue of a one-step map."""
-    mu = np.linalg.eigvals(T)
+def worst_eigenvalue(mu: np.ndarray, dt: float) -> tuple[float, float]:
+    """``(ln|mu| / dt, |arg mu| / dt)`` of the largest-modulus one of a one-step map's eigenvalues."""
     k = int(np.argmax(np.abs(mu)))
     return float(np.log(abs(mu[k])) / dt), float(abs(np.angle(mu[k])) / dt)
