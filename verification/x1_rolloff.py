@@ -2,18 +2,18 @@
 
 The collocated law (``docs/collocated.md``, section 4) cancels the reflection at x = 1
 with the measured ``Y(1)``. Fed back one communication step late (Jacobi ordering, or any
-delay), that cancellation turns into a reflection of up to ``(2 - rho) |R1|`` at high
-frequency, and on a plate with fine grid-scale content the loop blows up
-(``docs/collocated.md``, section 9). This realization uses in the law, instead of the
-measured ``Y(1)``, the observer's estimate plus the low-passed innovation::
+delay), it makes a twist mode of the plate's last element grow at tens to hundreds per
+second (``docs/collocated.md``, section 9). This realization, tried as a remedy there, uses
+in the law, instead of the measured ``Y(1)``, the observer's estimate plus the low-passed
+innovation::
 
     Y1_law = Yh(1) + F (Y1_meas - Yh(1)),       F = (wc / (s + wc))^order  (sampled exactly)
 
 Where the observer follows the plate (``Y1_meas - Yh(1)`` small) this is the collocated law
-itself, so the filter's lag does not enter the nominal design; above ``wc`` the law sees
-the observer's estimate, which has no content at frequencies the observer grid does not
-carry, and the plate is left its own edge there. ``alpha(1)`` stays measured (a position,
-small at high frequency). The observer keeps the plain samples.
+itself, so the filter's lag does not enter the nominal design; above ``wc`` the law sees the
+observer's estimate only. ``alpha(1)`` stays measured (a position, small at high frequency);
+the observer keeps the plain samples. Measured in section 9.4: no corner and order meets
+the bound there, so this is experiment code, not a controller option.
 """
 from __future__ import annotations
 
