@@ -73,7 +73,6 @@ def test_one_or_two_steps_of_delay_blow_the_collocated_law_up(loop, delay, floor
     assert g > floor and f > 500.0
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("delay", [1, 2])
 def test_the_estimate_in_the_law_leaves_a_slow_growth_only(loop, delay):
     # measured +0.088 / +0.100 /s at 141 rad/s: no fast blow-up, but above the 0.05 bound
