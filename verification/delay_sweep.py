@@ -1,0 +1,173 @@
+"""The delay sweep of ``docs/collocated.md`` section 9: sampled loops on the non-dissipative plant.
+
+For each case: the collocated output feedback of one mode (observer ``observer_nx`` cells,
+``x1_extrapolation = 0.5`` as the controller's default), optionally with the roll-off of
+:mod:`fmu_controller.x1_rolloff`, closed through :class:`verification.edge_plant.FEMEdgePlant`
+sampled at ``dt`` with ``delay`` communication steps (0: Gauss-Seidel, 1: Jacobi, more: an
+extra delay). The result is the worst eigenvalue of the one-step map: its growth rate
+``ln|mu| / dt`` [1/s] and its frequency ``|arg mu| / dt`` [rad/s].
+
+Run ``python -m verification.delay_sweep [--n ..] [--delta ..] [--nel ..] [--delay ..] [--wc ..]``
+(one JSON line per case). ``--plate NX ORDERING`` instead runs the 2-D plate in process with the
+FMUs' numerics (``plate_studies.inprocess.exchange_step``), the controller's law replaced by the
+roll-off of ``--wc`` (:func:`plate_run`).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from fmu_common.parameters import PlateParameters
+from fmu_controller.output_feedback import OutputFeedback
+from verification.x1_rolloff import rolloff_step
+from verification.edge_plant import EdgePlantSpec, FEMEdgePlant
+from verification.spectra import SpectrumCase, delayed_sampled_loop, output_feedback, worst_eigenvalue
+
+__all__ = ["DelayCase", "delay_spectrum", "delay_growth", "band_rate", "plate_run", "main"]
+
+
+@dataclass(frozen=True)
+class DelayCase:
+    """One sampled loop of the sweep.
+
+    Parameters
+    ----------
+    n : int
+        Spanwise mode.
+    delta : float
+        Assigned rate (all three components).
+    nel : int
+        Plant elements (degree 4: node spacing ``1/(4 nel)``; 12, 25, 50, 100 are about
+        1x, 2x, 4x, 8x the 50-cell observer's resolution).
+    delay : int
+        Communication steps between a sample and the controller (0 Gauss-Seidel, 1 Jacobi).
+    wc : float
+        Roll-off corner [rad/s] (``inf``: the collocated law, 0: the estimate alone).
+    order : int
+        Roll-off order.
+    """
+
+    n: int
+    delta: float
+    nel: int
+    delay: int
+    wc: float = math.inf
+    order: int = 1
+    observer_nx: int = 50
+    l: float = 20.0
+    dt: float = 1e-3
+    time: str = "exact"
+
+
+def delay_spectrum(case: DelayCase, params: PlateParameters | None = None) -> np.ndarray:
+    """Eigenvalues of ``case``'s one-step map."""
+    params = PlateParameters() if params is None else params
+    of = output_feedback(params, SpectrumCase("collocated", case.n, case.delta, case.observer_nx,
+                                              case.observer_nx, case.l))
+    of = OutputFeedback(of.observer, of.Kz, of.Ky, of.Kx, x1_extrapolation=0.5)
+    of.observer.discretize(case.dt, of.observer.hold)
+    of._build_step()
+    plant = FEMEdgePlant(params, case.n, EdgePlantSpec(case.nel, time=case.time))
+    T = delayed_sampled_loop(rolloff_step(of, case.wc, case.order), plant, case.dt, case.delay)
+    return np.linalg.eigvals(T)
+
+
+def delay_growth(case: DelayCase, params: PlateParameters | None = None) -> tuple[float, float]:
+    """``(growth [1/s], frequency [rad/s])`` of the worst eigenvalue of ``case``'s loop."""
+    return worst_eigenvalue(delay_spectrum(case, params), case.dt)
+
+
+def band_rate(mu: np.ndarray, dt: float, below: float = 30.0) -> float:
+    """Largest ``ln|mu| / dt`` among the eigenvalues below ``below`` rad/s: the rate the
+    assigned delta becomes (``docs/collocated.md``, section 9.4, the trade)."""
+    f = np.abs(np.angle(mu)) / dt
+    return float(np.log(np.abs(mu[f < below])).max() / dt)
+
+
+def plate_run(nx: int, ordering: str, wc: float, delta: float, stop: float, smooth: bool,
+              l: float = 20.0) -> dict:
+    """The plate (``nx`` quartic elements in x) with N = 3 and the roll-off law, in process.
+
+    Each mode's law rows of ``step_matrix`` are replaced by :func:`rolloff_step`'s (``wc = 0``
+    or ``inf`` only: no filter state, so the controller's realization is unchanged). From the
+    filtered paper state (``ic_filter``) or the smooth one; ``E(t)/E(0)`` every 0.5 s, or the
+    time of the refused step.
+    """
+    from fmu_controller.controller import ControllerSettings, PlateControllerCore
+    from fmu_plate.initial import IC_FILTER_CUTOFF
+    from fmu_plate.plate2d import PlateBlowUpError, PlateGrid, PlateModel
+    from plate_studies.inprocess import exchange_step
+
+    if 0.0 < wc < math.inf:
+        raise ValueError("plate_run takes wc = 0 or inf (a finite corner needs filter states)")
+    s = ControllerSettings(delta=(delta,) * 3, l=(l,) * 3)
+    core = PlateControllerCore(s, dt=1e-3)
+    for md in core.modes:
+        Ac, Bc, iu = rolloff_step(md, wc)
+        no, nm = md.observer.n_state, md.observer.n_meas
+        S = md.step_matrix.copy()
+        S[no:] = np.hstack([Ac[iu, :no], Ac[iu, no:no + nm], Bc[iu], Ac[iu, iu]])
+        md.step_matrix = S
+    core.reset()
+    plant = PlateModel(PlateParameters(), PlateGrid(nx=nx, stations=s.stations), dt_max=1e-3)
+    st = plant.initial_state(1.0, smooth=smooth, ic_filter=None if smooth else IC_FILTER_CUTOFF)
+    e0 = plant.energy(st)
+    y = plant.edge_measurements(st)
+    u = core.start(y)
+    out = {"nx": nx, "ordering": ordering, "wc": str(wc), "delta": delta, "smooth": smooth, "E": []}
+    try:
+        for k in range(1, int(round(stop / 1e-3)) + 1):
+            st, y, u = exchange_step(plant, core, st, y, u, 1e-3, ordering)
+            if k % 500 == 0:
+                out["E"].append((k * 1e-3, plant.energy(st) / e0))
+    except PlateBlowUpError:
+        out["refused_at"] = st.t
+    return out
+
+
+def _cases(args) -> list[DelayCase]:
+    out = []
+    for n in args.n:
+        for delta in args.delta:
+            for nel in args.nel:
+                for d in args.delay:
+                    for wc in args.wc:
+                        out.append(DelayCase(n, delta, nel, d, wc, args.order))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: the product of the given lists, one JSON line per case."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, nargs="+", default=[1])
+    ap.add_argument("--delta", type=float, nargs="+", default=[1, 2, 3, 4, 5])
+    ap.add_argument("--nel", type=int, nargs="+", default=[12, 25, 50])
+    ap.add_argument("--delay", type=int, nargs="+", default=[0, 1, 2, 3])
+    ap.add_argument("--wc", type=float, nargs="+", default=[math.inf])
+    ap.add_argument("--order", type=int, default=1)
+    ap.add_argument("--plate", nargs=2, metavar=("NX", "ORDERING"))
+    ap.add_argument("--stop", type=float, default=10.0)
+    ap.add_argument("--smooth", action="store_true")
+    args = ap.parse_args(argv)
+    if args.plate:
+        for wc in args.wc:
+            for delta in args.delta:
+                print(json.dumps(plate_run(int(args.plate[0]), args.plate[1], wc, delta, args.stop, args.smooth)),
+                      flush=True)
+        return 0
+    for case in _cases(args):
+        mu = delay_spectrum(case)
+        g, f = worst_eigenvalue(mu, case.dt)
+        row = asdict(case) | {"growth": g, "frequency": f, "rate_below_30": band_rate(mu, case.dt)}
+        row["wc"] = str(row["wc"])
+        print(json.dumps(row), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
