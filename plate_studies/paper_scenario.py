@@ -53,9 +53,10 @@ def designed_energy_rate(delta: Sequence[float]) -> float:
 
     The target system decays like its slowest assigned rate (``X' = E1 X``) and the
     energy is quadratic in the state. The observer gains ``l1..l3`` set no cap: ``X``,
-    the free-edge state, is measured and the observer starts from the first sample, so
-    ``X~ = 0`` and ``L1..L3`` never act (``docs/main_job.md``, section 2: ``l = 5`` and
-    ``l = 20`` give bit-identical plant energies in both designs).
+    the free-edge state, is measured and the laws use it; ``L1..L3`` act only on the
+    estimate ``Xh``, which reaches no load (``docs/observer.md``, section 8;
+    ``docs/main_job.md``, section 2: ``l = 5`` and ``l = 20`` give bit-identical plant
+    energies in both designs).
     """
     d = [float(v) for v in delta]
     if not d or not all(math.isfinite(v) and v > 0 for v in d):
