@@ -71,6 +71,11 @@ L_GAIN = 20.0
 STOP = 10.0
 #: energy fit window: after the target's transport part (3.5 sqrt(eps)), before the grid-scale floor
 FIT = (3.5 * math.sqrt(PAPER.eps), FIT_END)
+#: the rate before the floor: from 2 sqrt(eps) + 0.5 s (the observer has settled, docs/oracles.md
+#: section 2) until E/E(0) first falls below EARLY_FLOOR, 30 times above the filtered paper state's
+#: floor of about 3e-6 (docs/plate_initial_state.md), or FIT_END
+EARLY_FIT = (2.0 * math.sqrt(PAPER.eps) + 0.5, FIT_END)
+EARLY_FLOOR = 1e-4
 #: the two initial states of every study (keys of paper_scenario.INITIAL_STATES)
 INITIAL = ("paper filtered", "smooth")
 #: progress bars of the sweeps (the command line turns them on, also when stderr is not a terminal)
@@ -132,7 +137,7 @@ def _case(name: str, ic: str, *, delta: float = 1.0, design: str = "collocated",
            "designed_rate": designed_energy_rate((delta,) * 3) if on else float("nan"), **(labels or {})}
     return Case(name, plant={**INITIAL_STATES[ic], **(plant or {})}, controller=ctrl, stop=STOP, step=1e-3,
                 labels=lab, options=CaseOptions(fit_start=FIT[0], fit_end=FIT[1], ordering=ordering, modes=modes,
-                                                physical=physical))
+                                                physical=physical, early_fit=EARLY_FIT, early_floor=EARLY_FLOOR))
 
 
 def _rate_ratio(rows: list[dict]) -> None:
@@ -162,7 +167,8 @@ def study_decay(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) ->
     rows = run_sweep(cases, fmus, client=client, progress=_PROGRESS, title="decay")
     _rate_ratio(rows)
     cols = ["name", "ic", "design", "delta", "l", "observer_nx", "designed_rate", "decay_rate",
-            "measured_over_designed", "fit_t_start", "fit_t_end", "energy_ratio", "energy_max_ratio",
+            "measured_over_designed", "fit_t_start", "fit_t_end", "early_decay_rate", "early_fit_t_start",
+            "early_fit_t_end", "energy_ratio", "energy_max_ratio",
             "mode0_rate", "mode1_rate", "mode2_rate", "mode3_rate", "peak_U1", "peak_U2", "peak_U3",
             "status", "error", "refused_at", "wall_s", "init_s"]
     write_csv(rows, out / "decay.csv", cols)
@@ -171,20 +177,25 @@ def study_decay(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) ->
     for k, (ic, nx) in enumerate((ic, nx) for ic in INITIAL for nx in grids):
         sel = [r for r in rows if r["ic"] == ic and r["observer_nx"] == nx]
         mk = "os^D"[k % 4]
-        ax[0].plot([r["designed_rate"] for r in sel], [_num(r.get("decay_rate")) for r in sel], mk + "-",
-                   label=f"{ic}, observer_nx = {nx}")
+        line, = ax[0].plot([r["designed_rate"] for r in sel], [_num(r.get("decay_rate")) for r in sel], mk + "-",
+                           label=f"{ic}, observer_nx = {nx}, on [{FIT[0]:.2f}, {FIT[1]:g}] s")
+        ax[0].plot([r["designed_rate"] for r in sel], [_num(r.get("early_decay_rate")) for r in sel], mk + ":",
+                   color=line.get_color(), mfc="none", label=f"{ic}, observer_nx = {nx}, before E/E(0) = "
+                   f"{EARLY_FLOOR:g}")
         ax[1].semilogy([r["delta"] for r in sel], [_num(r.get("energy_ratio")) for r in sel], mk + "-",
                        label=f"{ic}, observer_nx = {nx}")
     top = 2 * max(deltas)
     ax[0].plot([0, top], [0, top], "k--", lw=1, label="measured = designed")
     _label(ax[0], "designed energy rate 2 min(delta_i) [1/s]", "measured energy decay rate [1/s]",
-           f"Energy decay on [{FIT[0]:.2f}, {FIT[1]:g}] s, collocated design, l = {L_GAIN:g}", legend=8)
+           f"Energy decay from {EARLY_FIT[0]:.2f} s (dotted) and {FIT[0]:.2f} s, collocated design, l = {L_GAIN:g}",
+           legend=6)
     _label(ax[1], "delta", f"E({STOP:g})/E(0) (Omega_a)", "Energy left at the stop time", legend=8, log_grid=True)
     fig.tight_layout()
     fig.savefig(out / "decay_rates.png", dpi=120)
     plt.close(fig)
     return {"rows": len(rows), "stop": STOP, "fit_window": FIT, "table": _table(
-        rows, ("name", "designed_rate", "decay_rate", "measured_over_designed", "energy_ratio", "status"))}
+        rows, ("name", "designed_rate", "decay_rate", "measured_over_designed", "early_decay_rate",
+               "early_fit_t_end", "energy_ratio", "status")), "early_fit": EARLY_FIT, "early_floor": EARLY_FLOOR}
 
 
 # =========================================================================== 2. flutter

@@ -167,6 +167,10 @@ class CaseOptions:
     early_fit : (float, float), optional
         A second energy fit window ``(t_start, t_end)`` [s], reported as
         ``early_decay_rate``, ``early_fit_t_start``, ``early_fit_t_end``.
+    early_floor : float, optional
+        The second fit stops at the first sample with ``energy <= early_floor *
+        energy(0)`` (default ``energy_floor``): a window that ends before a floor
+        the plate reaches, to measure the rate the loop assigns before it.
     physical : bool
         Also record the plate's ``energy_physical`` (the mechanical energy) and report
         ``energy_physical_ratio`` and ``physical_rate``.
@@ -183,6 +187,7 @@ class CaseOptions:
     modes: int = -1
     ordering: str = "gauss-seidel"
     early_fit: tuple[float, float] | None = None
+    early_floor: float | None = None
     physical: bool = False
 
     def __post_init__(self) -> None:
@@ -200,7 +205,9 @@ class CaseOptions:
                 raise ValueError(f"{name} = {v!r} must be None or a finite time >= 0")
         if self.fit_start is not None and self.fit_end is not None and self.fit_end <= self.fit_start:
             raise ValueError(f"fit_end = {self.fit_end!r} must be > fit_start = {self.fit_start!r}")
-        for name in ("record_interval", "energy_floor", "diverge_ratio"):
+        names = ("record_interval", "energy_floor", "diverge_ratio") + (("early_floor",) if self.early_floor is not None
+                                                                         else ())
+        for name in names:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} = {v!r} must be a finite number > 0")
@@ -424,7 +431,8 @@ def case_metrics(case: Case, result: CosimResult) -> dict[str, Any]:
                 "fit_efolds": fit["efolds"], "fit_points": fit["points"], "fit_note": fit["note"]})
     if case.options.early_fit is not None:
         a, b = case.options.early_fit
-        ef = (_fit(t, E, a, min(b, t1), case.options.energy_floor * E0) if finite and E0 > 0
+        early_floor = case.options.energy_floor if case.options.early_floor is None else case.options.early_floor
+        ef = (_fit(t, E, a, min(b, t1), early_floor * E0) if finite and E0 > 0
               else _fit(t[:0], E[:0], a, b, 0))
         row.update({"early_decay_rate": ef["rate"], "early_fit_t_start": ef["t_start"],
                     "early_fit_t_end": ef["t_end"]})

@@ -119,3 +119,23 @@ def test_physical_metrics_fit_the_whole_run():
     np.testing.assert_allclose(row["physical_rate"], -0.001, atol=3e-5)
     np.testing.assert_allclose(row["decay_rate"], 2.0, rtol=1e-9)
     assert (row["fit_t_start"], row["fit_t_end"]) == (6.0, 8.0)
+
+
+def test_early_fit_stops_before_the_floor():
+    """``early_floor``: the second window ends where E/E(0) first falls below it, so a floor the plate
+    reaches later does not bias the rate (the decay study's "before the floor" column)."""
+    from cosim.results import CosimResult
+    from plate_studies.sweep import Case, CaseOptions, case_metrics
+
+    t = np.linspace(0.0, 10.0, 1001)
+    names = ["energy"] + [f"U{c}[1]" for c in (1, 2, 3)]
+    E = np.maximum(np.exp(-3.0 * t), 3e-6)   # decays at 3 /s, then a floor at 3e-6 from t = 4.2 s
+    res = CosimResult(t, names, np.column_stack([E, np.zeros((t.size, 3))]))
+    case = Case("x", stop=10.0, options=CaseOptions(fit_start=6.0, fit_end=8.0, early_fit=(1.0, 8.0),
+                                                   early_floor=1e-4))
+    row = case_metrics(case, res)
+    np.testing.assert_allclose(row["early_decay_rate"], 3.0, rtol=1e-9)
+    assert row["early_fit_t_end"] < np.log(1e4) / 3.0 <= row["early_fit_t_end"] + 0.01  # the last sample above 1e-4
+    np.testing.assert_allclose(row["decay_rate"], 0.0, atol=1e-12)  # the fixed window sees only the floor
+    with pytest.raises(ValueError, match="early_floor"):
+        CaseOptions(early_fit=(1.0, 8.0), early_floor=0.0)
