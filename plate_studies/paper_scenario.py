@@ -42,7 +42,7 @@ from verification.decay import DecayFit, fit_decay_rate
 from cosim.master import CosimResult, run_cosimulation
 
 __all__ = ["INITIAL_STATES", "RunSpec", "RUNS", "DAMPED_RUN", "ScenarioResult", "designed_energy_rate", "run_loop",
-           "run_paper_scenario", "format_table", "main"]
+           "early_fit_window", "EARLY_FLOOR", "run_paper_scenario", "format_table", "main"]
 
 #: The repository root (this module is ``plate_studies/paper_scenario.py``).
 REPO = Path(__file__).resolve().parents[1]
@@ -152,6 +152,9 @@ class ScenarioResult:
         The scenario's gains (``--delta``, ``--gains``).
     figures : dict
         Figure name to PNG path; ``files`` every file written.
+    early_fits : dict of DecayFit or None
+        The closed loops' Omega_a rate before the floor (:func:`early_fit_window`, until
+        E/E(0) < :data:`EARLY_FLOOR`); None where too few samples lie above it.
     """
 
     runs: dict[str, CosimResult]
@@ -163,6 +166,7 @@ class ScenarioResult:
     figures: dict[str, Path] = field(default_factory=dict)
     designed_rates: dict[str, float] = field(default_factory=dict)
     files: list[Path] = field(default_factory=list)
+    early_fits: dict[str, DecayFit | None] = field(default_factory=dict)
 
     def ratio(self, name: str, output: str) -> float:
         """``output(T)/output(0)`` of run ``name`` (``output``: ``energy`` or ``energy_physical``)."""
@@ -173,7 +177,7 @@ class ScenarioResult:
         """One dict per run: the columns of :func:`format_table`."""
         out = []
         for name, spec in self.specs.items():
-            fit = self.fits.get(name)
+            fit, early = self.fits.get(name), self.early_fits.get(name)
             out.append({
                 "run": name, "design": "open loop" if not spec.control else spec.design,
                 "delta": spec.deltas(self.delta)[0], "l": self.l[0], "initial_state": spec.initial,
@@ -182,6 +186,8 @@ class ScenarioResult:
                 "fitted_rate": fit.rate if fit is not None else float("nan"),
                 "fitted_on": spec.energy_fitted,
                 "fit_window": [fit.t_start, fit.t_end] if fit is not None else None,
+                "rate_before_floor": early.rate if early is not None else None,
+                "before_floor_window": [early.t_start, early.t_end] if early is not None else None,
                 "designed_rate": self.designed_rates.get(name)})
         return out
 
@@ -228,6 +234,17 @@ def run_loop(
 #: converged and the target's transport part vanished (3.5 sqrt(eps), docs/collocated.md), before
 #: the plate's grid-scale floor (docs/plate_initial_state.md).
 FIT_END = 8.0
+#: The rate before the floor (the "before floor" column, and the studies' ``early_decay_rate``):
+#: from 2 sqrt(eps) + 0.5 s (the observer has settled, docs/oracles.md section 2) until E/E(0) first
+#: falls below EARLY_FLOOR, 30 times above the filtered paper state's floor of about 3e-6
+#: (docs/plate_initial_state.md), or FIT_END; a delta = 5 run reaches that floor before 3.5 sqrt(eps).
+EARLY_FIT_OFFSET = 0.5
+EARLY_FLOOR = 1e-4
+
+
+def early_fit_window(params: PlateParameters) -> tuple[float, float]:
+    """``(2 sqrt(eps) + EARLY_FIT_OFFSET, FIT_END)``: the window of the rate before the floor."""
+    return 2.0 * math.sqrt(params.eps) + EARLY_FIT_OFFSET, FIT_END
 
 
 def run_paper_scenario(
@@ -281,9 +298,10 @@ def run_paper_scenario(
     files = [res.save(out / f"{name}.npz") for name, res in runs.items()] if save_runs else []
     designed = {n: designed_energy_rate(s.deltas(delta)) for n, s in specs.items() if s.control}
     fits = {n: _fit(runs[n], s, params, stop) for n, s in specs.items()}
+    early = {n: _early_fit(runs[n], params) for n, s in specs.items() if s.control}
     figs = _draw(runs, specs, fits, designed, params.L, stop, delta, l, out)
     res = ScenarioResult(runs=runs, specs=specs, fits=fits, designed_rate=designed[RUNS[0].name], delta=delta,
-                         l=l, figures=figs, designed_rates=designed)
+                         l=l, figures=figs, designed_rates=designed, early_fits=early)
     res.files = [*files, *figs.values(), out / "summary.json", out / "manifest.json"]
     (out / "summary.json").write_text(json.dumps({**res.summary(base=out), "stop": stop, "step": step,
                                                   "damping": damping}, indent=1))
@@ -311,6 +329,17 @@ def _fit(res: CosimResult, spec: RunSpec, params: PlateParameters, stop: float) 
     # after 3.5 sqrt(eps) the target's transport part has vanished (docs/collocated.md)
     t0, t1 = (3.5 * math.sqrt(params.eps), FIT_END) if stop > FIT_END else (stop / 2, stop)
     return fit_decay_rate(res.time, E, t_start=t0, t_end=t1, floor=E[0] * 1e-13)
+
+
+def _early_fit(res: CosimResult, params: PlateParameters) -> DecayFit | None:
+    """A closed loop's Omega_a rate before the floor (:func:`early_fit_window`, :data:`EARLY_FLOOR`);
+    None when the run is too short or leaves too few samples above the floor."""
+    E = res["energy"]
+    t0, t1 = early_fit_window(params)
+    try:
+        return fit_decay_rate(res.time, E, t_start=t0, t_end=t1, floor=E[0] * EARLY_FLOOR)
+    except ValueError:
+        return None
 
 
 def _draw(runs: dict[str, CosimResult], specs: dict[str, RunSpec], fits: dict[str, DecayFit],
@@ -353,19 +382,24 @@ def format_table(res: ScenarioResult) -> str:
     """The scenario as a short text table: one row per run, then the paths written."""
     T = f"{res.runs[RUNS[0].name].time[-1]:g}"
     head = (f"{'run':<20} {'design':<10} {'delta':>5} {'l':>4} {'initial state':<14} "
-            f"{'E(' + T + ')/E(0) Omega_a':>19} {'mechanical':>10} {'rate [1/s] (fitted on)':>24} {'designed':>8}")
+            f"{'E(' + T + ')/E(0) Omega_a':>19} {'mechanical':>10} {'rate [1/s] (fitted on)':>24} "
+            f"{'before floor':>12} {'designed':>8}")
     lines = [head, "-" * len(head)]
     for r in res.rows():
         designed = "" if r["designed_rate"] is None else f"{r['designed_rate']:.2f}"
         rate = f"{r['fitted_rate']:.3g} ({_ENERGY_NAME[r['fitted_on']]})"
+        before = "" if r["rate_before_floor"] is None else f"{r['rate_before_floor']:.3g}"
         lines.append(f"{r['run']:<20} {r['design']:<10} {r['delta']:>5g} {r['l']:>4g} {r['initial_state']:<14} "
-                     f"{r['energy_ratio']:>19.3g} {r['energy_physical_ratio']:>10.4g} {rate:>24} {designed:>8}")
+                     f"{r['energy_ratio']:>19.3g} {r['energy_physical_ratio']:>10.4g} {rate:>24} {before:>12} "
+                     f"{designed:>8}")
     def windows(control: bool) -> str:
         return ", ".join(sorted({f"[{f.t_start:.2f}, {f.t_end:.2f}] s" for n, f in res.fits.items()
                                  if res.specs[n].control == control}))
 
+    t0, t1 = early_fit_window(PlateParameters())
     lines.append(f"E ratios: energy (Omega_a) and energy_physical (mechanical); rate: fitted energy decay rate "
-                 f"(negative = growth), closed loops on {windows(True)}, open loop on {windows(False)}")
+                 f"(negative = growth), closed loops on {windows(True)}, open loop on {windows(False)}; "
+                 f"before floor: Omega_a from {t0:.2f} s until E/E(0) < {EARLY_FLOOR:g} (at most {t1:g} s)")
     folders = sorted({str(p.parent) for p in res.files})
     lines.append(f"wrote {len(res.files)} files to {', '.join(folders)}: "
                  + ", ".join(sorted(p.name for p in res.files if p.suffix != ".npz"))

@@ -53,7 +53,7 @@ from fmu_common.parameters import PhysicalPlate, PlateParameters
 from verification.closed_loop import closed_loop
 
 from .manifest import write_manifest
-from .paper_scenario import FIT_END, INITIAL_STATES, designed_energy_rate
+from .paper_scenario import EARLY_FLOOR, FIT_END, INITIAL_STATES, designed_energy_rate, early_fit_window
 from .sweep import Case, CaseOptions, FmuBundle, local_client, map_parallel, run_sweep, write_csv
 
 __all__ = ["decay_cases", "flutter_fmu_cases", "robustness_cases", "truncation_cases", "study_decay",
@@ -71,11 +71,8 @@ L_GAIN = 20.0
 STOP = 10.0
 #: energy fit window: after the target's transport part (3.5 sqrt(eps)), before the grid-scale floor
 FIT = (3.5 * math.sqrt(PAPER.eps), FIT_END)
-#: the rate before the floor: from 2 sqrt(eps) + 0.5 s (the observer has settled, docs/oracles.md
-#: section 2) until E/E(0) first falls below EARLY_FLOOR, 30 times above the filtered paper state's
-#: floor of about 3e-6 (docs/plate_initial_state.md), or FIT_END
-EARLY_FIT = (2.0 * math.sqrt(PAPER.eps) + 0.5, FIT_END)
-EARLY_FLOOR = 1e-4
+#: the rate before the floor, as the paper scenario's (paper_scenario.early_fit_window, EARLY_FLOOR)
+EARLY_FIT = early_fit_window(PAPER)
 #: the two initial states of every study (keys of paper_scenario.INITIAL_STATES)
 INITIAL = ("paper filtered", "smooth")
 #: progress bars of the sweeps (the command line turns them on, also when stderr is not a terminal)
