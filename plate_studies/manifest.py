@@ -16,7 +16,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, Mapping
 
-__all__ = ["MANIFEST_NAME", "PACKAGES", "parameter_defaults", "git_state", "package_versions",
+__all__ = ["MANIFEST_NAME", "PACKAGES", "RESULT_DIRS", "parameter_defaults", "git_state", "package_versions",
            "build_manifest", "write_manifest", "read_manifest", "default_differences"]
 
 #: File name of a manifest inside a results folder.
@@ -48,11 +48,18 @@ def parameter_defaults(fmu: str | Path) -> dict[str, Any]:
     return {v.name: _start_value(v) for v in md.modelVariables if v.causality == "parameter"}
 
 
+#: Folders the published jobs write (``python -m plate_studies.studies all``): results, not
+#: sources, so their own changes do not make the tree "dirty" while a job is writing them.
+RESULT_DIRS = ("docs/studies", "docs/figures")
+
+
 def git_state(repo: str | Path = REPO) -> dict[str, Any]:
     """``{"commit": sha or None, "dirty": bool or None}`` of the working tree at ``repo``.
 
-    ``dirty`` is true when tracked files differ from the commit (``git status
-    --porcelain --untracked-files=no`` is not empty); None when git is unavailable.
+    ``dirty`` is true when tracked files outside :data:`RESULT_DIRS` differ from the
+    commit (``git status --porcelain --untracked-files=no`` on them is not empty), so a
+    study written before the next one's manifest does not count; None when git is
+    unavailable.
     """
     def git(*args: str) -> str:
         return subprocess.run(["git", *args], cwd=repo, capture_output=True, text=True, check=True,
@@ -60,7 +67,8 @@ def git_state(repo: str | Path = REPO) -> dict[str, Any]:
 
     try:
         return {"commit": git("rev-parse", "HEAD"),
-                "dirty": bool(git("status", "--porcelain", "--untracked-files=no"))}
+                "dirty": bool(git("status", "--porcelain", "--untracked-files=no", "--", ".",
+                                  *(f":(exclude){d}" for d in RESULT_DIRS)))}
     except (OSError, subprocess.SubprocessError):
         return {"commit": None, "dirty": None}
 

@@ -73,3 +73,26 @@ def test_a_file_that_is_no_manifest_is_refused(tmp_path):
     p.write_text("[1, 2]")
     with pytest.raises(ValueError, match="not a manifest"):
         read_manifest(p)
+
+
+def test_results_being_written_do_not_make_the_tree_dirty(tmp_path):
+    """A study writes its tables before the next study's manifest: results are not sources."""
+    import subprocess
+
+    from plate_studies.manifest import RESULT_DIRS, git_state
+
+    def git(*args):
+        subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", *args], cwd=tmp_path, check=True,
+                       capture_output=True)
+
+    (tmp_path / RESULT_DIRS[0]).mkdir(parents=True)
+    (tmp_path / RESULT_DIRS[0] / "decay.csv").write_text("a\n")
+    (tmp_path / "source.py").write_text("x = 1\n")
+    git("init", "-q")
+    git("add", ".")
+    git("commit", "-qm", "start")
+    assert git_state(tmp_path)["dirty"] is False
+    (tmp_path / RESULT_DIRS[0] / "decay.csv").write_text("b\n")
+    assert git_state(tmp_path)["dirty"] is False
+    (tmp_path / "source.py").write_text("x = 2\n")
+    assert git_state(tmp_path)["dirty"] is True
