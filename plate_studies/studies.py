@@ -50,6 +50,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from fmu_common.parameters import PhysicalPlate, PlateParameters
+from fmu_controller.controller import ControllerSettings
 from verification.closed_loop import closed_loop
 
 from .manifest import write_manifest
@@ -71,6 +72,9 @@ L_GAIN = 20.0
 STOP = 10.0
 #: energy fit window: after the target's transport part (3.5 sqrt(eps)), before the grid-scale floor
 FIT = (3.5 * math.sqrt(PAPER.eps), FIT_END)
+#: the observer of the modal flutter spectra: the controller's default design (ControllerSettings, the
+#: same rule as PlateControllerCore: collocated or the paper's corrected observer)
+MODAL_X1_CONDITION = "collocated" if ControllerSettings().collocated else "corrected"
 #: the rate before the floor, as the paper scenario's (paper_scenario.early_fit_window, EARLY_FLOOR)
 EARLY_FIT = early_fit_window(PAPER)
 #: the two initial states of every study (keys of paper_scenario.INITIAL_STATES)
@@ -246,10 +250,10 @@ def _flutter_point(task: dict) -> dict:
         law = StateFeedbackLaw(sol, plant.x)
         ev = plant.spectrum(feedback=law.physical_weights())
         row["closed_rate_state_feedback"] = float(ev.real.max())
-        obs = ModalObserver(p, n, ObserverDesign((l,) * 3), nx=25)
+        obs = ModalObserver(p, n, ObserverDesign((l,) * 3, x1_condition=MODAL_X1_CONDITION), nx=25)
         of = OutputFeedback.from_law(obs, StateFeedbackLaw(sol, obs.x))
         # the observer on the FMU's default grid (50 cells) against a finer plant (100 cells)
-        obs50 = ModalObserver(p, n, ObserverDesign((l,) * 3), nx=OBS_NX)
+        obs50 = ModalObserver(p, n, ObserverDesign((l,) * 3, x1_condition=MODAL_X1_CONDITION), nx=OBS_NX)
         of50 = OutputFeedback.from_law(obs50, StateFeedbackLaw(sol, obs50.x))
         ev = np.linalg.eigvals(closed_loop(of50, plant))
         row["closed_rate_output_feedback"] = float(ev.real.max())
