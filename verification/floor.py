@@ -1,0 +1,368 @@
+"""What holds the closed loop's energy floor (``docs/plate_initial_state.md``, section 8).
+
+Measurement only: nothing here is bundled in an FMU or changes a default. The tools are
+
+- :func:`energy_breakdown`: where a plate state's ``Omega_a`` sits, per transform block
+  (spanwise index k = mode n), per branch (acoustic, outlier above
+  :data:`~fmu_plate.initial.IC_FILTER_CUTOFF` pi N) and on the largest single eigenmodes, with
+  each mode's family, frequency and discrete group velocity against the continuum's;
+- :func:`timoshenko_branches` and :func:`continuum_group_velocity`: the dispersion relation of
+  the undamped plate equations (``docs/model.md``, section 1) for one spanwise mode;
+- :func:`load_transfer`: what a unit load pattern on a controlled mode, sampled at the stations
+  as the controller synthesizes it, puts into each block of the plate;
+- :func:`experiment_plant`: the plate with its loads restricted (to the controlled blocks, to the
+  resolved modes, or both) or with finer internal steps, for the decisive runs of
+  :func:`run_case`; :func:`fmu_energy` checks one run through both FMUs.
+
+Run ``python -m verification.floor [--fmu-dir DIR] [--json]``; it prints the tables of the
+section (about 2 minutes on one core).
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from fmu_common.parameters import ParameterError, PlateParameters, check_int, check_positive
+from fmu_controller.controller import ControllerSettings
+from fmu_controller.projection import StationTransform
+from fmu_plate.initial import IC_FILTER_CUTOFF, InitialStateSpec
+from fmu_plate.plate2d import PlateGrid, PlateModel, PlateState
+from plate_studies.inprocess import run_inprocess
+
+__all__ = ["LOAD_PATHS", "FloorCase", "experiment_plant", "run_case", "forcing_split", "branch_energies", "mode_families", "branch_dispersion",
+           "timoshenko_branches", "continuum_group_velocity", "energy_breakdown", "load_transfer", "fmu_energy"]
+
+FAMILIES = ("w", "alpha", "beta")
+#: How the loads reach the plate in :func:`experiment_plant`. ``stations``: as the plant does
+#: (piecewise linear between the stations, every block and mode); ``controlled-blocks``: only
+#: blocks k = 0..N; ``resolved-modes``: only the modes with kx <= IC_FILTER_CUTOFF pi N, in
+#: every block; ``controlled-resolved``: both restrictions.
+LOAD_PATHS = ("stations", "controlled-blocks", "resolved-modes", "controlled-resolved")
+#: The x-wavenumber bands of :func:`energy_breakdown` (the label of ``mode_wavenumbers`` over pi N):
+#: the outlier branch above IC_FILTER_CUTOFF, the dispersive top of the acoustic branch above 0.5.
+BRANCHES = ("outlier", "acoustic top", "acoustic low")
+
+
+@dataclass(frozen=True)
+class FloorCase:
+    """One closed-loop run of the floor study (collocated default controller, filtered paper state).
+
+    Parameters
+    ----------
+    delta, l : float
+        The controller's decay rates and observer gains (the same for x1, x2, x3), > 0.
+    loads : str
+        One of :data:`LOAD_PATHS`.
+    substeps : int
+        Plant sub-steps per communication step (1: the FMU's numerics; more isolate the
+        trapezoidal rule's phase error), 1..64.
+    cutoff : float or None
+        The initial state's filter (``PlateModel.initial_state(ic_filter=...)``): the plate's
+        default IC_FILTER_CUTOFF; lower values also drop the acoustic branch's top; None keeps
+        the raw sampled state.
+    smooth : bool
+        Start from the smooth compatible state instead of the paper's.
+    stop, step : float
+        Final time and communication step [s].
+    """
+
+    delta: float = 1.0
+    l: float = 20.0
+    loads: str = "stations"
+    substeps: int = 1
+    cutoff: float | None = IC_FILTER_CUTOFF
+    smooth: bool = False
+    stop: float = 10.0
+    step: float = 1e-3
+
+    def __post_init__(self) -> None:
+        for name in ("delta", "l", "stop", "step"):
+            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
+        if self.loads not in LOAD_PATHS:
+            raise ParameterError(f"loads = {self.loads!r}: use one of {', '.join(LOAD_PATHS)}")
+        object.__setattr__(self, "substeps", check_int("substeps", self.substeps, 1, 64))
+        object.__setattr__(self, "cutoff", InitialStateSpec(filter_cutoff=self.cutoff).filter_cutoff)
+        if not isinstance(self.smooth, bool):
+            raise ParameterError(f"smooth = {self.smooth!r} must be a bool")
+
+    @property
+    def settings(self) -> ControllerSettings:
+        """The controller: its defaults with this case's delta and l."""
+        return ControllerSettings(delta=(self.delta,) * 3, l=(self.l,) * 3)
+
+
+def experiment_plant(base: PlateModel, loads: str = "stations", N: int = 3, substeps: int = 1) -> PlateModel:
+    """A copy of ``base`` whose loads reach only part of the plate, or with finer internal steps.
+
+    The modes are exactly decoupled, so zeroing a mode's input gain removes exactly what the
+    loads put on it and leaves every other coordinate's forcing unchanged. Only the gains and
+    ``dt_max`` change; the measurement uses it, the plant does not offer it.
+    """
+    if loads not in LOAD_PATHS:
+        raise ParameterError(f"loads = {loads!r}: use one of {', '.join(LOAD_PATHS)}")
+    out = copy.copy(base)
+    keep = np.ones(base._lam.shape, bool)
+    if loads in ("controlled-blocks", "controlled-resolved"):
+        keep &= (base.blocks <= N)[:, None]
+    if loads in ("resolved-modes", "controlled-resolved"):
+        keep &= base.resolved_modes(IC_FILTER_CUTOFF)
+    out._gain = np.where(keep[..., None], base._gain, 0.0)
+    out.dt_max = base.dt_max / check_int("substeps", substeps, 1, 64)
+    out._step_cache = {}
+    return out
+
+
+def run_case(case: FloorCase, base: PlateModel) -> dict:
+    """The closed loop of ``case`` on :func:`experiment_plant` of ``base``, in process.
+
+    Returns ``E_over_E0`` (Omega_a every 2 s), ``E0``, ``energy`` at the stop, the final
+    ``state`` and its ``free`` part: the initial state carried to the stop without loads. The
+    plant is linear, so ``state - free`` is exactly what the loads put there.
+    """
+    plant = experiment_plant(base, case.loads, case.settings.N, case.substeps)
+    start = plant.initial_state(ic_filter=case.cutoff, smooth=case.smooth)
+    run = run_inprocess(settings=case.settings, stop=case.stop, step=case.step, plant=plant,
+                        state=start, record_every=round(2.0 / case.step), record_final=True)
+    free = plant.advance(start, case.step, round(case.stop / case.step))
+    return {"E_over_E0": {f"{t:g}": float(e / run.energy[0]) for t, e in zip(run.time[1:], run.energy[1:])},
+            "energy": float(run.energy[-1]), "E0": float(run.energy[0]), "state": run.state, "free": free}
+
+
+def forcing_split(model: PlateModel, run: dict) -> dict[str, dict[str, float]]:
+    """Per branch, Omega_a at the stop of the run, of its free part and of its forced part, over E0."""
+    state, free = run["state"], run["free"]
+    forced = PlateState(state.t, state.z - free.z)
+    parts = {name: branch_energies(model, s) for name, s in (("total", state), ("free", free), ("forced", forced))}
+    return {br: {name: parts[name][br] / run["E0"] for name in parts} for br in BRANCHES}
+
+
+# --------------------------------------------------------------------------- modes and branches
+def _block_columns(model: PlateModel, b: int) -> tuple[np.ndarray, np.ndarray]:
+    """Real and imaginary parts of block b's eigenvectors in the padded ``[q; v]`` layout (2N, m)."""
+    m = model._n_modes[b]
+    V = model._V_re[b]
+    return V[:, 0 : 2 * m : 2], -V[:, 1 : 2 * m : 2]
+
+
+def mode_families(model: PlateModel, b: int) -> np.ndarray:
+    """0, 1, 2 for the field (w, alpha, beta) that carries most of each mode's kinetic norm in block b."""
+    n1, Mx, p = model._n1, model.xel.M, model.params
+    re, im = _block_columns(model, b)
+    ke = np.zeros((3, re.shape[1]))
+    for f, m_f in enumerate((p.a, p.mu1, p.mu2)):
+        for X in (re, im):
+            q = X[f * n1 : (f + 1) * n1]
+            ke[f] += m_f * np.einsum("im,ij,jm->m", q, Mx, q)
+    return np.argmax(ke, axis=0)
+
+
+def branch_dispersion(model: PlateModel, b: int) -> tuple[np.ndarray, np.ndarray]:
+    """Wavenumber by rank and discrete group velocity of each mode of block b.
+
+    The Rayleigh-quotient label ``mode_wavenumbers`` is no wavenumber to test dispersion with:
+    for a field dominated by its x-Laplacian it makes ``omega(kx)`` equal the continuum's by
+    construction. The rank is: between free (natural) edges the m-th mode of a family (m = 0,
+    1, ..., in the label's order) has m half-waves, so it stands for ``kx = m pi``; the grid's
+    N + 1 nodes per field give ranks up to ``N``, i.e. ``kx`` up to ``pi N``. The group velocity
+    is ``d omega/d kx`` along the ranks (``numpy.gradient``).
+
+    Returns
+    -------
+    kx_rank, vg : ndarray (m,)
+    """
+    m = model._n_modes[b]
+    omega, kx = np.abs(model._lam[b, :m].imag), model._kx[b, :m]
+    fam = mode_families(model, b)
+    kx_rank, vg = np.full(m, np.nan), np.full(m, np.nan)
+    for f in range(3):
+        idx = np.flatnonzero(fam == f)
+        idx = idx[np.argsort(kx[idx])]
+        if idx.size >= 2:
+            kx_rank[idx] = math.pi * np.arange(idx.size)
+            vg[idx] = np.gradient(omega[idx], kx_rank[idx])
+    return kx_rank, vg
+
+
+def timoshenko_branches(kx: float, n: int, params: PlateParameters) -> tuple[np.ndarray, np.ndarray]:
+    """Frequencies and dominant fields of the continuum's three branches at wavenumber ``kx``.
+
+    Plane waves ``(W, A, B) exp(i kx x)`` of spanwise mode n (``k = n pi/L``: w, alpha ~ sin(k y),
+    beta ~ cos(k y)) in the undamped equations of ``docs/model.md`` section 1 (theta = xi = 0):
+    ``omega^2`` are the eigenvalues of the Hermitian stiffness of the energy density
+    ``b|i kx W - A|^2 + b|k W - B|^2 + kx^2 |A|^2 + k^2 |B|^2 + |k A + i kx B|^2`` (``b = a/eps``)
+    against the mass ``diag(a, mu1, mu2)``. At large kx the speeds tend to 1/sqrt(eps),
+    1/sqrt(mu1) and 1/sqrt(mu2).
+
+    Returns
+    -------
+    omega : ndarray (3,)
+        Ascending frequencies [rad/s].
+    family : ndarray (3,)
+        0, 1, 2 for the field (w, alpha, beta) with the largest kinetic share of each branch.
+    """
+    k = n * math.pi / params.L
+    bk = params.kGh
+    rows = [(bk, np.array([1j * kx, -1.0, 0.0])), (bk, np.array([k, 0.0, -1.0])),
+            (1.0, np.array([0.0, 1j * kx, 0.0])), (1.0, np.array([0.0, 0.0, k])),
+            (1.0, np.array([0.0, k, 1j * kx]))]
+    K = sum(c * np.outer(r.conj(), r) for c, r in rows)
+    m = np.array([params.a, params.mu1, params.mu2])
+    s = 1.0 / np.sqrt(m)
+    w2, U = np.linalg.eigh(s[:, None] * K * s[None, :])
+    return np.sqrt(np.maximum(w2, 0.0)), np.argmax(np.abs(U) ** 2, axis=0)
+
+
+def continuum_group_velocity(kx: float, n: int, family: int, params: PlateParameters) -> tuple[float, float]:
+    """``(omega, d omega/d kx)`` of the continuum branch dominated by ``family`` at ``kx``.
+
+    Central difference with step 1e-4 (kx + 1): the branches are smooth, so its error is
+    about 1e-8 relative.
+    """
+    def branch(k: float) -> float:
+        om, fam = timoshenko_branches(k, n, params)
+        hit = np.flatnonzero(fam == family)
+        return float(om[hit[0]] if hit.size else om[family])
+
+    dk = 1e-4 * (abs(kx) + 1.0)
+    return branch(kx), (branch(kx + dk) - branch(kx - dk)) / (2.0 * dk)
+
+
+# --------------------------------------------------------------------------- where the energy sits
+def _block_energies(model: PlateModel, b: int, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(columns, gram)``: each mode's reconstructed part of ``z`` in block b and the block's Omega_a Gram."""
+    re, im = _block_columns(model, b)
+    m = re.shape[1]
+    X = re * z[:m].real - im * z[:m].imag
+    n2 = 2 * model._N
+    G = model._gram_omega[b * n2 : (b + 1) * n2, b * n2 : (b + 1) * n2]
+    return X, G
+
+
+def _quad(G, X: np.ndarray) -> np.ndarray:
+    return np.einsum("im,im->m", X, np.asarray(G @ X))
+
+
+def _branch_masks(model: PlateModel, b: int, m: int) -> dict[str, np.ndarray]:
+    kx = model._kx[b, :m] / model.x_resolution
+    return {"outlier": kx > IC_FILTER_CUTOFF, "acoustic top": (kx > 0.5) & (kx <= IC_FILTER_CUTOFF),
+            "acoustic low": kx <= 0.5}
+
+
+def branch_energies(model: PlateModel, state: PlateState) -> dict[str, float]:
+    """Omega_a of the sub-states of ``state`` on each branch (summed over the blocks)."""
+    out = dict.fromkeys(BRANCHES, 0.0)
+    for b in range(len(model.blocks)):
+        X, G = _block_energies(model, b, state.z[b])
+        for name, sel in _branch_masks(model, b, X.shape[1]).items():
+            out[name] += float(_quad(G, X[:, sel].sum(axis=1, keepdims=True))[0])
+    return out
+
+
+def energy_breakdown(model: PlateModel, state: PlateState, top: int = 6, blocks: int = 6) -> dict:
+    """Where ``Omega_a`` of ``state`` sits.
+
+    The blocks are orthogonal in Omega_a, so block shares add up to 1; within a block the modes
+    are not, so branch shares (the energy of the sub-state on the branch) and single-mode shares
+    do not add up exactly.
+
+    Returns
+    -------
+    dict
+        ``total``; ``blocks``: the ``blocks`` largest block shares; ``branches``: shares on
+        ``outlier`` (kx > 0.9 pi N), ``acoustic top`` (0.5..0.9 pi N), ``acoustic low``; ``modes``:
+        the ``top`` largest single modes with block, family, label kx / (pi N), rank wavenumber
+        (:func:`branch_dispersion`) over pi N, frequency and discrete group velocity, and the
+        continuum's frequency and group velocity at the rank wavenumber.
+    """
+    total = model.energy(state)
+    per_block, singles = [], []
+    for b, k in enumerate(model.blocks):
+        X, G = _block_energies(model, b, state.z[b])
+        per_block.append((float(_quad(G, X.sum(axis=1, keepdims=True))[0]) / total, int(k)))
+        e = _quad(G, X) / total
+        singles += [(float(e[j]), b, int(j)) for j in np.argsort(e)[::-1][:top]]
+    singles.sort(reverse=True)
+    modes = []
+    for share, b, j in singles[:top]:
+        k, fam = int(model.blocks[b]), int(mode_families(model, b)[j])
+        kx_rank, vg = (a[j] for a in branch_dispersion(model, b))
+        om_c, vg_c = continuum_group_velocity(kx_rank, k, fam, model.params)
+        label = float(model._kx[b, j] / model.x_resolution)
+        modes.append({"block": k, "family": FAMILIES[fam], "kx_over_pi_N": label,
+                      "rank_kx_over_pi_N": float(kx_rank / model.x_resolution),
+                      "branch": "outlier" if label > IC_FILTER_CUTOFF else "acoustic",
+                      "omega": float(abs(model._lam[b, j].imag)), "vg": float(vg),
+                      "omega_continuum": om_c, "vg_continuum": vg_c, "share": share})
+    per_block.sort(reverse=True)
+    return {"total": total, "blocks": [{"block": k, "share": s} for s, k in per_block[:blocks]],
+            "branches": {n: e / total for n, e in branch_energies(model, state).items()}, "modes": modes}
+
+
+# --------------------------------------------------------------------------- station loads
+def load_transfer(model: PlateModel, N: int = 3) -> list[dict]:
+    """What a unit load on each controlled mode n = 0..N puts into the plate's blocks.
+
+    The station pattern is the controller's synthesis (:class:`StationTransform`: U1, U2 on
+    sin(n pi y_j/L), U3 on cos(n pi y_j/L)); the plate's :meth:`PlateModel.loads` gives the
+    per-block load vectors. Shares are of the squared load vector (the transforms are
+    orthonormal); ``impulse``/``static`` are the Omega_a shares of the plate's response to an
+    impulse and to a constant load (modal ``gain u`` and ``-gain u/lam``), and ``outlier`` the
+    share of that response on the outlier branches.
+    """
+    tr = StationTransform(model.grid.stations, model.params.L, N)
+    out = []
+    for n in range(N + 1):
+        for c, name in enumerate(("U1", "U2", "U3")):
+            pattern = (tr.cos_synthesis if c == 2 else tr.sin_synthesis)[:, n]
+            if not pattern.any():
+                continue  # sin(0) = 0: no U1, U2 on n = 0
+            U = [pattern if i == c else None for i in range(3)]
+            u = model.loads(*U)[:, c]
+            sq = u**2 / np.sum(u**2)
+            row = {"n": n, "load": name, "own": float(sq[model.blocks == n].sum()),
+                   "beyond_N": float(sq[model.blocks > N].sum()),
+                   "k71": float(sq[model.blocks == 71].sum()), "k73": float(sq[model.blocks == 73].sum()),
+                   "largest_beyond_N": [int(k) for k in model.blocks[np.argsort(sq)[::-1]] if k > N][:4]}
+            row.update(_response_shares(model, u, c, N))
+            out.append(row)
+    return out
+
+
+def _response_shares(model: PlateModel, u: np.ndarray, c: int, N: int) -> dict:
+    """Omega_a shares of the impulse and the static response to block loads ``u`` of load ``c``."""
+    res = {}
+    outlier = ~model.resolved_modes(IC_FILTER_CUTOFF)
+    lam = np.where(model._lam == 0.0, np.inf, model._lam)  # padding modes carry nothing
+    for label, z in (("impulse", model._gain[..., c] * u[:, None]), ("static", -model._gain[..., c] * u[:, None] / lam)):
+        e_all = model.energy(PlateState(0.0, z))
+        e_out = model.energy(PlateState(0.0, np.where(outlier, z, 0.0)))
+        e_far = model.energy(PlateState(0.0, np.where((model.blocks > N)[:, None], z, 0.0)))
+        res[label] = {"beyond_N": e_far / e_all, "outlier": e_out / e_all}
+    return res
+
+
+# --------------------------------------------------------------------------- through the FMUs
+def fmu_energy(case: FloorCase, fmu_dir: str) -> float:
+    """Omega_a at ``case.stop`` of the same loop through ``ElasticPlate.fmu`` and ``PlateController.fmu``.
+
+    Only ``loads = "stations"`` and ``substeps = 1`` exist as FMUs; the plate's defaults give the
+    filtered paper state.
+    """
+    from pathlib import Path
+
+    from cosim.master import run_cosimulation
+
+    if case.loads != "stations" or case.substeps != 1:
+        raise ParameterError("only the plant as built (loads = 'stations', substeps = 1) runs as an FMU")
+    d = Path(fmu_dir)
+    ctrl = {**{f"delta{i}": case.delta for i in (1, 2, 3)}, **{f"l{i}": case.l for i in (1, 2, 3)}}
+    res = run_cosimulation(d / "ElasticPlate.fmu", d / "PlateController.fmu", stop=case.stop, step=case.step,
+                           controller_start_values=ctrl, record=["energy"],
+                           record_every=round(case.stop / case.step), progress=False)
+    return float(res["energy"][-1])
