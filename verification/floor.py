@@ -35,8 +35,9 @@ from fmu_plate.initial import IC_FILTER_CUTOFF, InitialStateSpec
 from fmu_plate.plate2d import PlateGrid, PlateModel, PlateState
 from plate_studies.inprocess import run_inprocess
 
-__all__ = ["LOAD_PATHS", "FloorCase", "experiment_plant", "run_case", "forcing_split", "branch_energies", "mode_families", "branch_dispersion",
-           "timoshenko_branches", "continuum_group_velocity", "energy_breakdown", "load_transfer", "fmu_energy"]
+__all__ = ["LOAD_PATHS", "FloorCase", "experiment_plant", "run_case", "forcing_split", "band_reduction", "branch_energies", "mode_families", "branch_dispersion",
+           "edge_participation", "timoshenko_branches", "continuum_group_velocity", "energy_breakdown", "load_transfer", "fmu_energy",
+           "BRANCHES", "BANDS", "EXPERIMENTS", "dispersion_table", "measure", "report"]
 
 FAMILIES = ("w", "alpha", "beta")
 #: How the loads reach the plate in :func:`experiment_plant`. ``stations``: as the plant does
@@ -47,6 +48,8 @@ LOAD_PATHS = ("stations", "controlled-blocks", "resolved-modes", "controlled-res
 #: The x-wavenumber bands of :func:`energy_breakdown` (the label of ``mode_wavenumbers`` over pi N):
 #: the outlier branch above IC_FILTER_CUTOFF, the dispersive top of the acoustic branch above 0.5.
 BRANCHES = ("outlier", "acoustic top", "acoustic low")
+#: Band edges of :func:`band_reduction` (label kx over pi N): up to the filter's cutoff.
+BANDS = (-1.0, 0.25, 0.5, 0.6, 0.7, 0.8, IC_FILTER_CUTOFF)
 
 
 @dataclass(frozen=True)
@@ -142,6 +145,23 @@ def forcing_split(model: PlateModel, run: dict) -> dict[str, dict[str, float]]:
     return {br: {name: parts[name][br] / run["E0"] for name in parts} for br in BRANCHES}
 
 
+def band_reduction(model: PlateModel, run: dict, edges: tuple[float, ...] = BANDS) -> list[dict]:
+    """Per band of label kx / (pi N), Omega_a at the stop over that of the free part (what the loop removed)."""
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        e = []
+        for s in (run["state"], run["free"]):
+            total = 0.0
+            for b in range(len(model.blocks)):
+                X, G = _block_energies(model, b, s.z[b])
+                kx = model._kx[b, : X.shape[1]] / model.x_resolution
+                total += float(_quad(G, X[:, (kx > lo) & (kx <= hi)].sum(axis=1, keepdims=True))[0])
+            e.append(total)
+        out.append({"band": f"{lo:g}..{hi:g}", "E_over_E0": e[0] / run["E0"], "free": e[1] / run["E0"],
+                    "reduction": e[0] / e[1] if e[1] > 0 else float("nan")})
+    return out
+
+
 # --------------------------------------------------------------------------- modes and branches
 def _block_columns(model: PlateModel, b: int) -> tuple[np.ndarray, np.ndarray]:
     """Real and imaginary parts of block b's eigenvectors in the padded ``[q; v]`` layout (2N, m)."""
@@ -170,7 +190,9 @@ def branch_dispersion(model: PlateModel, b: int) -> tuple[np.ndarray, np.ndarray
     construction. The rank is: between free (natural) edges the m-th mode of a family (m = 0,
     1, ..., in the label's order) has m half-waves, so it stands for ``kx = m pi``; the grid's
     N + 1 nodes per field give ranks up to ``N``, i.e. ``kx`` up to ``pi N``. The group velocity
-    is ``d omega/d kx`` along the ranks (``numpy.gradient``).
+    is ``d omega/d kx`` along the ranks (``numpy.gradient``), on the acoustic and on the outlier
+    branch separately: the frequency jumps between them, so a difference across the gap would
+    be no slope of either.
 
     Returns
     -------
@@ -179,14 +201,35 @@ def branch_dispersion(model: PlateModel, b: int) -> tuple[np.ndarray, np.ndarray
     m = model._n_modes[b]
     omega, kx = np.abs(model._lam[b, :m].imag), model._kx[b, :m]
     fam = mode_families(model, b)
+    outlier = kx > IC_FILTER_CUTOFF * model.x_resolution
     kx_rank, vg = np.full(m, np.nan), np.full(m, np.nan)
     for f in range(3):
         idx = np.flatnonzero(fam == f)
         idx = idx[np.argsort(kx[idx])]
-        if idx.size >= 2:
-            kx_rank[idx] = math.pi * np.arange(idx.size)
-            vg[idx] = np.gradient(omega[idx], kx_rank[idx])
+        kx_rank[idx] = math.pi * np.arange(idx.size)
+        for branch in (outlier[idx], ~outlier[idx]):
+            if branch.sum() >= 2:
+                vg[idx[branch]] = np.gradient(omega[idx[branch]], kx_rank[idx[branch]])
     return kx_rank, vg
+
+
+def edge_participation(model: PlateModel, b: int) -> np.ndarray:
+    """Per mode of block b, how much it moves the actuated edge per unit of Omega_a.
+
+    ``omega^2 |q_f(1)|^2 / Omega_a(mode)`` with f the mode's family (:func:`mode_families`):
+    the squared edge velocity of its own field. A boundary load's work on a mode, and so the
+    decay that any boundary feedback can give it, scales with this number.
+    """
+    n1 = model._n1
+    re, im = _block_columns(model, b)
+    fam = mode_families(model, b)
+    omega2 = np.abs(model._lam[b, : fam.size]) ** 2
+    n2 = 2 * model._N
+    G = model._gram_omega[b * n2 : (b + 1) * n2, b * n2 : (b + 1) * n2]
+    rows = fam * n1 + n1 - 1
+    cols = np.arange(fam.size)
+    edge = re[rows, cols] ** 2 + im[rows, cols] ** 2
+    return omega2 * edge / (_quad(G, re) + _quad(G, im))
 
 
 def timoshenko_branches(kx: float, n: int, params: PlateParameters) -> tuple[np.ndarray, np.ndarray]:
@@ -366,3 +409,118 @@ def fmu_energy(case: FloorCase, fmu_dir: str) -> float:
                            controller_start_values=ctrl, record=["energy"],
                            record_every=round(case.stop / case.step), progress=False)
     return float(res["energy"][-1])
+
+
+# --------------------------------------------------------------------------- the study
+#: The runs of the study: a label and the :class:`FloorCase` fields that differ from the plant
+#: as built. Each one tests one cause: (c) the step's phase error, (a) the acoustic branch's
+#: dispersive top that the default filter keeps, (b) the loads' content beyond the controlled
+#: blocks (station interpolation) and on the outlier branches.
+EXPERIMENTS: tuple[tuple[str, dict], ...] = (
+    ("plant as built", {}),
+    ("(c) 4 plant sub-steps per step", {"substeps": 4}),
+    ("(a) initial filter at 0.5 pi N", {"cutoff": 0.5}),
+    ("(b) loads on blocks 0..N only", {"loads": "controlled-blocks"}),
+    ("(b) loads on resolved modes only", {"loads": "resolved-modes"}),
+    ("(a) + (b) filter 0.5, blocks 0..N", {"cutoff": 0.5, "loads": "controlled-blocks"}),
+    ("smooth state (reference)", {"smooth": True}),
+)
+DELTAS = (1.0, 5.0)
+#: Ranks of :func:`dispersion_table`: the acoustic branch's accurate part, its top and the outlier branch.
+RANKS = (8, 16, 20, 21, 22, 23, 24, 25, 28, 32)
+
+
+def dispersion_table(model: PlateModel, b: int = 1, ranks: tuple[int, ...] = RANKS) -> list[dict]:
+    """Per family of block b, the modes of the given ranks against the continuum (:func:`branch_dispersion`)."""
+    kx_rank, vg = branch_dispersion(model, b)
+    fam = mode_families(model, b)
+    omega = np.abs(model._lam[b, : fam.size].imag)
+    edge = edge_participation(model, b)
+    rows = []
+    for f in range(3):
+        for r in ranks:
+            hit = np.flatnonzero((fam == f) & np.isclose(kx_rank, r * math.pi))
+            if hit.size:
+                j = int(hit[0])
+                om_c, vg_c = continuum_group_velocity(kx_rank[j], int(model.blocks[b]), f, model.params)
+                rows.append({"family": FAMILIES[f], "rank": r, "kx_over_pi_N": float(model._kx[b, j] / model.x_resolution),
+                             "omega": float(omega[j]), "omega_continuum": om_c, "vg": float(vg[j]), "vg_continuum": vg_c,
+                             "edge": float(edge[j])})
+    return rows
+
+
+def measure(deltas: tuple[float, ...] = DELTAS, fmu_dir: str | None = None) -> dict:
+    """Every run of :data:`EXPERIMENTS` at each delta, where the energy sits, the dispersion and the loads."""
+    settings = ControllerSettings()
+    base = PlateModel(PlateParameters(), PlateGrid(stations=settings.stations), dt_max=1e-3)
+    out: dict = {"experiments": [], "where": {}, "dispersion": dispersion_table(base),
+                 "loads": load_transfer(base, settings.N)}
+    for d in deltas:
+        for label, fields in EXPERIMENTS:
+            case = FloorCase(delta=d, **fields)
+            run = run_case(case, base)
+            out["experiments"].append({"delta": d, "experiment": label, "E_over_E0": run["E_over_E0"],
+                                       "branches": {n: e / run["E0"] for n, e in
+                                                    branch_energies(base, run["state"]).items()}})
+            if not fields:
+                where = energy_breakdown(base, run["state"])
+                where.update(split=forcing_split(base, run), bands=band_reduction(base, run), energy=run["energy"])
+                if fmu_dir is not None:
+                    where["fmu_energy"] = fmu_energy(case, fmu_dir)
+                out["where"][f"{d:g}"] = where
+    return out
+
+
+def _table(header: list[str], rows: list[list]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
+    fmt = lambda v: f"{v:.3g}" if isinstance(v, float) else str(v)  # noqa: E731
+    return "\n".join(lines + ["| " + " | ".join(fmt(v) for v in r) + " |" for r in rows])
+
+
+def report(result: dict) -> str:
+    """The tables of ``docs/plate_initial_state.md`` section 8, as Markdown."""
+    parts = []
+    times = list(result["experiments"][0]["E_over_E0"])
+    parts.append(_table(["delta", "run"] + [f"E({t})/E(0)" for t in times] + [f"{b} at 10" for b in BRANCHES],
+                        [[r["delta"], r["experiment"]] + list(r["E_over_E0"].values()) + list(r["branches"].values())
+                         for r in result["experiments"]]))
+    for d, w in result["where"].items():
+        head = f"delta = {d}: Omega_a(10) = {w['energy']:.6e}"
+        if "fmu_energy" in w:
+            head += f", through both FMUs {w['fmu_energy']:.6e} (relative difference {w['fmu_energy'] / w['energy'] - 1:.1e})"
+        parts.append(head + "; largest blocks " + ", ".join(f"{b['block']}: {b['share']:.3f}" for b in w["blocks"]))
+        parts.append(_table(["branch", "share of Omega_a(10)", "E/E0 at t = 10", "free part", "forced part"],
+                            [[br, w["branches"][br], s["total"], s["free"], s["forced"]] for br, s in w["split"].items()]))
+        parts.append(_table(["label kx/(pi N)", "E/E0 at t = 10", "free part", "closed/free"],
+                            [[b["band"], b["E_over_E0"], b["free"], b["reduction"]] for b in w["bands"]]))
+        parts.append(_table(["block", "family", "branch", "label kx/(pi N)", "rank kx/(pi N)", "omega", "omega cont.",
+                             "vg", "vg cont.", "share"],
+                            [[m["block"], m["family"], m["branch"], m["kx_over_pi_N"], m["rank_kx_over_pi_N"], m["omega"],
+                              m["omega_continuum"], m["vg"], m["vg_continuum"], m["share"]] for m in w["modes"]]))
+    parts.append("dispersion of block 1 (rank kx = m pi):")
+    parts.append(_table(["family", "rank m", "label kx/(pi N)", "omega", "omega cont.", "vg", "vg cont.", "edge"],
+                        [[r["family"], r["rank"], r["kx_over_pi_N"], r["omega"], r["omega_continuum"], r["vg"],
+                          r["vg_continuum"], r["edge"]] for r in result["dispersion"]]))
+    parts.append("unit station loads per controlled mode:")
+    parts.append(_table(["n", "load", "own block", "blocks > N", "k = 71", "k = 73", "largest beyond N",
+                         "impulse: > N", "impulse: outlier", "static: > N", "static: outlier"],
+                        [[r["n"], r["load"], r["own"], r["beyond_N"], r["k71"], r["k73"], str(r["largest_beyond_N"]),
+                          r["impulse"]["beyond_N"], r["impulse"]["outlier"], r["static"]["beyond_N"],
+                          r["static"]["outlier"]] for r in result["loads"]]))
+    return "\n\n".join(parts)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: ``python -m verification.floor [--delta D ...] [--fmu-dir DIR] [--json]``."""
+    parser = argparse.ArgumentParser(prog="python -m verification.floor", description=__doc__.splitlines()[0])
+    parser.add_argument("--delta", type=float, nargs="+", default=list(DELTAS), help="controller decay rates")
+    parser.add_argument("--fmu-dir", default=None, help="also run the plant as built through the FMUs in DIR")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of tables")
+    args = parser.parse_args(argv)
+    result = measure(tuple(args.delta), args.fmu_dir)
+    print(json.dumps(result, indent=1, default=float) if args.json else report(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
