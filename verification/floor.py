@@ -6,8 +6,12 @@ Measurement only: nothing here is bundled in an FMU or changes a default. The to
   (spanwise index k = mode n), per branch (acoustic, outlier above
   :data:`~fmu_plate.initial.IC_FILTER_CUTOFF` pi N) and on the largest single eigenmodes, with
   each mode's family, frequency and discrete group velocity against the continuum's;
+- :func:`forcing_split` and :func:`band_reduction`: the state at the stop against its free part
+  (the initial state carried without loads), per branch and per band of kx;
 - :func:`timoshenko_branches` and :func:`continuum_group_velocity`: the dispersion relation of
-  the undamped plate equations (``docs/model.md``, section 1) for one spanwise mode;
+  the undamped plate equations (``docs/model.md``, section 1) for one spanwise mode, against the
+  grid's (:func:`branch_dispersion`); :func:`edge_participation`: how much each mode moves the
+  actuated edge;
 - :func:`load_transfer`: what a unit load pattern on a controlled mode, sampled at the stations
   as the controller synthesizes it, puts into each block of the plate;
 - :func:`experiment_plant`: the plate with its loads restricted (to the controlled blocks, to the
@@ -24,7 +28,7 @@ import copy
 import json
 import math
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -35,9 +39,12 @@ from fmu_plate.initial import IC_FILTER_CUTOFF, InitialStateSpec
 from fmu_plate.plate2d import PlateGrid, PlateModel, PlateState
 from plate_studies.inprocess import run_inprocess
 
-__all__ = ["LOAD_PATHS", "FloorCase", "experiment_plant", "run_case", "forcing_split", "band_reduction", "branch_energies", "mode_families", "branch_dispersion",
-           "edge_participation", "timoshenko_branches", "continuum_group_velocity", "energy_breakdown", "load_transfer", "fmu_energy",
-           "BRANCHES", "BANDS", "EXPERIMENTS", "dispersion_table", "measure", "report"]
+__all__ = [
+    "LOAD_PATHS", "BRANCH_BANDS", "BRANCHES", "BANDS", "EXPERIMENTS", "FloorCase", "experiment_plant", "run_case",
+    "forcing_split", "band_reduction", "band_energy", "branch_energies", "mode_families", "branch_dispersion",
+    "edge_participation", "timoshenko_branches", "continuum_group_velocity", "energy_breakdown", "load_transfer",
+    "fmu_energy", "dispersion_table", "measure", "report",
+]
 
 FAMILIES = ("w", "alpha", "beta")
 #: How the loads reach the plate in :func:`experiment_plant`. ``stations``: as the plant does
@@ -47,7 +54,9 @@ FAMILIES = ("w", "alpha", "beta")
 LOAD_PATHS = ("stations", "controlled-blocks", "resolved-modes", "controlled-resolved")
 #: The x-wavenumber bands of :func:`energy_breakdown` (the label of ``mode_wavenumbers`` over pi N):
 #: the outlier branch above IC_FILTER_CUTOFF, the dispersive top of the acoustic branch above 0.5.
-BRANCHES = ("outlier", "acoustic top", "acoustic low")
+BRANCH_BANDS = {"outlier": (IC_FILTER_CUTOFF, math.inf), "acoustic top": (0.5, IC_FILTER_CUTOFF),
+                "acoustic low": (-math.inf, 0.5)}
+BRANCHES = tuple(BRANCH_BANDS)
 #: Band edges of :func:`band_reduction` (label kx over pi N): up to the filter's cutoff.
 BANDS = (-1.0, 0.25, 0.5, 0.6, 0.7, 0.8, IC_FILTER_CUTOFF)
 
@@ -149,16 +158,9 @@ def band_reduction(model: PlateModel, run: dict, edges: tuple[float, ...] = BAND
     """Per band of label kx / (pi N), Omega_a at the stop over that of the free part (what the loop removed)."""
     out = []
     for lo, hi in zip(edges[:-1], edges[1:]):
-        e = []
-        for s in (run["state"], run["free"]):
-            total = 0.0
-            for b in range(len(model.blocks)):
-                X, G = _block_energies(model, b, s.z[b])
-                kx = model._kx[b, : X.shape[1]] / model.x_resolution
-                total += float(_quad(G, X[:, (kx > lo) & (kx <= hi)].sum(axis=1, keepdims=True))[0])
-            e.append(total)
-        out.append({"band": f"{lo:g}..{hi:g}", "E_over_E0": e[0] / run["E0"], "free": e[1] / run["E0"],
-                    "reduction": e[0] / e[1] if e[1] > 0 else float("nan")})
+        e, free = (band_energy(model, s, lo, hi) for s in (run["state"], run["free"]))
+        out.append({"band": f"{lo:g}..{hi:g}", "E_over_E0": e / run["E0"], "free": free / run["E0"],
+                    "reduction": e / free if free > 0 else float("nan")})
     return out
 
 
@@ -224,8 +226,7 @@ def edge_participation(model: PlateModel, b: int) -> np.ndarray:
     re, im = _block_columns(model, b)
     fam = mode_families(model, b)
     omega2 = np.abs(model._lam[b, : fam.size]) ** 2
-    n2 = 2 * model._N
-    G = model._gram_omega[b * n2 : (b + 1) * n2, b * n2 : (b + 1) * n2]
+    G = _block_gram(model, b)
     rows = fam * n1 + n1 - 1
     cols = np.arange(fam.size)
     edge = re[rows, cols] ** 2 + im[rows, cols] ** 2
@@ -277,34 +278,36 @@ def continuum_group_velocity(kx: float, n: int, family: int, params: PlateParame
 
 
 # --------------------------------------------------------------------------- where the energy sits
+def _block_gram(model: PlateModel, b: int):
+    """Block b's Omega_a Gram matrix in the padded ``[q; v]`` layout (sparse)."""
+    n2 = 2 * model._N
+    return model._gram_omega[b * n2 : (b + 1) * n2, b * n2 : (b + 1) * n2]
+
+
 def _block_energies(model: PlateModel, b: int, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(columns, gram)``: each mode's reconstructed part of ``z`` in block b and the block's Omega_a Gram."""
     re, im = _block_columns(model, b)
     m = re.shape[1]
-    X = re * z[:m].real - im * z[:m].imag
-    n2 = 2 * model._N
-    G = model._gram_omega[b * n2 : (b + 1) * n2, b * n2 : (b + 1) * n2]
-    return X, G
+    return re * z[:m].real - im * z[:m].imag, _block_gram(model, b)
 
 
 def _quad(G, X: np.ndarray) -> np.ndarray:
     return np.einsum("im,im->m", X, np.asarray(G @ X))
 
 
-def _branch_masks(model: PlateModel, b: int, m: int) -> dict[str, np.ndarray]:
-    kx = model._kx[b, :m] / model.x_resolution
-    return {"outlier": kx > IC_FILTER_CUTOFF, "acoustic top": (kx > 0.5) & (kx <= IC_FILTER_CUTOFF),
-            "acoustic low": kx <= 0.5}
+def band_energy(model: PlateModel, state: PlateState, lo: float, hi: float) -> float:
+    """Omega_a of the sub-state of ``state`` on the modes with ``lo < kx / (pi N) <= hi`` (all blocks)."""
+    total = 0.0
+    for b in range(len(model.blocks)):
+        X, G = _block_energies(model, b, state.z[b])
+        kx = model._kx[b, : X.shape[1]] / model.x_resolution
+        total += float(_quad(G, X[:, (kx > lo) & (kx <= hi)].sum(axis=1, keepdims=True))[0])
+    return total
 
 
 def branch_energies(model: PlateModel, state: PlateState) -> dict[str, float]:
-    """Omega_a of the sub-states of ``state`` on each branch (summed over the blocks)."""
-    out = dict.fromkeys(BRANCHES, 0.0)
-    for b in range(len(model.blocks)):
-        X, G = _block_energies(model, b, state.z[b])
-        for name, sel in _branch_masks(model, b, X.shape[1]).items():
-            out[name] += float(_quad(G, X[:, sel].sum(axis=1, keepdims=True))[0])
-    return out
+    """Omega_a of the sub-states of ``state`` on each band of :data:`BRANCH_BANDS`."""
+    return {name: band_energy(model, state, lo, hi) for name, (lo, hi) in BRANCH_BANDS.items()}
 
 
 def energy_breakdown(model: PlateModel, state: PlateState, top: int = 6, blocks: int = 6) -> dict:
@@ -394,15 +397,16 @@ def _response_shares(model: PlateModel, u: np.ndarray, c: int, N: int) -> dict:
 def fmu_energy(case: FloorCase, fmu_dir: str) -> float:
     """Omega_a at ``case.stop`` of the same loop through ``ElasticPlate.fmu`` and ``PlateController.fmu``.
 
-    Only ``loads = "stations"`` and ``substeps = 1`` exist as FMUs; the plate's defaults give the
+    Only the plant as built from its default state exists as an FMU (``loads = "stations"``,
+    ``substeps = 1``, the default ``cutoff``, ``smooth = False``): the plate's defaults give the
     filtered paper state.
     """
     from pathlib import Path
 
     from cosim.master import run_cosimulation
 
-    if case.loads != "stations" or case.substeps != 1:
-        raise ParameterError("only the plant as built (loads = 'stations', substeps = 1) runs as an FMU")
+    if (case.loads, case.substeps, case.cutoff, case.smooth) != ("stations", 1, IC_FILTER_CUTOFF, False):
+        raise ParameterError("only the plant as built from its default initial state runs as an FMU")
     d = Path(fmu_dir)
     ctrl = {**{f"delta{i}": case.delta for i in (1, 2, 3)}, **{f"l{i}": case.l for i in (1, 2, 3)}}
     res = run_cosimulation(d / "ElasticPlate.fmu", d / "PlateController.fmu", stop=case.stop, step=case.step,
