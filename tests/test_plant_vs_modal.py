@@ -39,7 +39,9 @@ def _edge_amplitudes_modal(fields: dict) -> np.ndarray:
 
 def _edge_amplitudes_plate(grid: PlateGrid, t_end: float) -> np.ndarray:
     model = PlateModel(P, grid, dt_max=1e-3, blocks=[0, 1, 2, 3])
-    return model.free_edge_amplitudes(model.step(model.initial_state(), t_end))
+    # the raw sampled paper state, as the modal reference starts from it (the default filter changes
+    # the edge observables by about 1 %, docs/plate_initial_state.md section 5)
+    return model.free_edge_amplitudes(model.step(model.initial_state(ic_filter=None), t_end))
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +86,7 @@ def test_energy_over_60_s_matches_the_modal_energy():
     t = fields[0][0]
     Em = _modal_energy(fields)
     model = PlateModel(P, PlateGrid(), dt_max=1e-3, blocks=[0, 1, 2, 3])
-    s = model.initial_state()
+    s = model.initial_state(ic_filter=None)  # the modal reference's state (see _edge_amplitudes_plate)
     Ep = [model.energy(s)]
     for _ in range(len(t) - 1):
         s = model.step(s, 1.0)

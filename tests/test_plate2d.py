@@ -46,7 +46,9 @@ def edge_amplitudes_at_10(grid: PlateGrid, params: PlateParameters = PAPER) -> n
     with ``dt_max = 1e-3`` is 10 000 trapezoidal steps in closed form.
     """
     model = PlateModel(params, grid, dt_max=1e-3, blocks=[0, 1, 2, 3])
-    return model.free_edge_amplitudes(model.step(model.initial_state(), 10.0))
+    # the raw sampled state: what the measurements quoted below were made on (the default filter
+    # cuts each grid at its own resolution, docs/plate_initial_state.md section 5)
+    return model.free_edge_amplitudes(model.step(model.initial_state(ic_filter=None), 10.0))
 
 
 def nodal_vectors(model: PlateModel, fields) -> tuple[np.ndarray, np.ndarray]:
