@@ -19,7 +19,7 @@ from plate_studies.sweep import (Case, CaseOptions, FmuBundle, _modal_amplitudes
                          run_case, run_perturbed, run_sweep, write_csv)
 
 #: A coarse plate and a one-mode controller: cheap to set up and to step.
-PLANT = {"nx": 4, "ny_per_station": 1}
+PLANT = {"nx": 4, "ny_per_station": 1, "ic_filter": False}  # the raw paper state (amplitudes checked below)
 CTRL = {"N": 1, "observer_nx": 20, "kernel_dx": 0.02}
 OPTS = dict(fit_start=0.1, record_interval=0.01)
 
