@@ -70,6 +70,9 @@ OBS_NX = 50
 L_GAIN = 20.0
 #: stop time of every run through the FMUs [s]
 STOP = 10.0
+#: the quick set's run length: it checks the whole path (every table, figure and manifest, a refused
+#: run at about 0.8 s), not the published numbers, whose fit windows lie beyond it
+QUICK_STOP = 2.0
 #: energy fit window: after the target's transport part (3.5 sqrt(eps)), before the grid-scale floor
 FIT = (3.5 * math.sqrt(PAPER.eps), FIT_END)
 #: the observer of the modal flutter spectra: the controller's default design (ControllerSettings, the
@@ -123,6 +126,7 @@ def _save_summary(out: Path, study: str, summary: dict) -> Path:
 
 
 def _case(name: str, ic: str, *, delta: float = 1.0, design: str = "collocated", plant: dict | None = None,
+          quick: bool = False,
           controller: dict | None = None, labels: dict | None = None, ordering: str = "gauss-seidel",
           modes: int = -1, physical: bool = False) -> Case:
     """A study run through both FMUs: initial state ``ic``, the design at ``delta`` (all three), ``l = 20``.
@@ -136,7 +140,8 @@ def _case(name: str, ic: str, *, delta: float = 1.0, design: str = "collocated",
     lab = {"ic": ic, "design": design if on else "open loop", "delta": delta, "l": L_GAIN,
            "observer_nx": ctrl["observer_nx"],
            "designed_rate": designed_energy_rate((delta,) * 3) if on else float("nan"), **(labels or {})}
-    return Case(name, plant={**INITIAL_STATES[ic], **(plant or {})}, controller=ctrl, stop=STOP, step=1e-3,
+    return Case(name, plant={**INITIAL_STATES[ic], **(plant or {})}, controller=ctrl,
+                stop=QUICK_STOP if quick else STOP, step=1e-3,
                 labels=lab, options=CaseOptions(fit_start=FIT[0], fit_end=FIT[1], ordering=ordering, modes=modes,
                                                 physical=physical, early_fit=EARLY_FIT, early_floor=EARLY_FLOOR))
 
@@ -156,8 +161,8 @@ def decay_cases(quick: bool = False) -> list[Case]:
     """Study 1's cases: per initial state and observer grid, delta from 0.5 to 5."""
     deltas = (1.0, 2.0) if quick else (0.5, 1.0, 2.0, 3.0, 4.0, 5.0)
     grids = (OBS_NX,) if quick else (OBS_NX, 100)
-    return [_case(f"{ic} delta={d:g} observer_nx={nx}", ic, delta=d, controller={"observer_nx": nx}, modes=3)
-            for ic in INITIAL for nx in grids for d in deltas]
+    return [_case(f"{ic} delta={d:g} observer_nx={nx}", ic, delta=d, controller={"observer_nx": nx}, modes=3,
+                  quick=quick) for ic in INITIAL for nx in grids for d in deltas]
 
 
 def study_decay(fmus: FmuBundle, out: Path, client: Any, quick: bool = False) -> dict:
@@ -348,7 +353,7 @@ def flutter_fmu_cases(speeds: Sequence[float], delta: float = 1.0, quick: bool =
             for on in (False, True):
                 cases.append(_case(f"{ic} U={U:g} {'closed' if on else 'open'}", ic, delta=delta, plant=flow,
                                    controller={**flow, "control_enabled": on}, labels={"U": U, **flow},
-                                   physical=True))
+                                   physical=True, quick=quick))
     return cases
 
 
@@ -430,7 +435,7 @@ def robustness_cases(quick: bool = False) -> list[Case]:
             def case(variant: str, **kw: Any) -> Case:
                 labels = {"variant": variant, "plate_nx": kw.get("plant", {}).get("nx", 8),
                           "ordering": kw.get("ordering", "gauss-seidel")}
-                return _case(f"{design} {ic} {variant}", ic, design=design, labels=labels, **kw)
+                return _case(f"{design} {ic} {variant}", ic, design=design, labels=labels, quick=quick, **kw)
 
             cases.append(case("nominal"))
             for f in (0.75, 0.9, 1.1, 1.25):
@@ -484,7 +489,7 @@ N_MODES = 8
 def truncation_cases(quick: bool = False) -> list[Case]:
     """Study 4's cases: controller ``N`` = 1..5 per initial state, free-edge modes up to ``N_MODES``."""
     Ns = (1, 3) if quick else (1, 2, 3, 4, 5)
-    return [_case(f"{ic} N={N}", ic, controller={"N": N}, labels={"N": N}, modes=N_MODES)
+    return [_case(f"{ic} N={N}", ic, controller={"N": N}, labels={"N": N}, modes=N_MODES, quick=quick)
             for ic in (INITIAL[:1] if quick else INITIAL) for N in Ns]
 
 

@@ -202,12 +202,16 @@ def test_default_closed_loop_is_the_same_in_three_hosts(project_fmus):
     times = (1.0, 10.0)
     libcosim = run_libcosim(project_fmus, DT, times)
     plain = run_plain_fmpy(project_fmus, DT, times)
-    res = run_cosimulation(project_fmus["ElasticPlate"], project_fmus["PlateController"], stop=10.0, step=DT,
-                           ordering="jacobi", progress=False)
     names = list(libcosim[1.0])
+    # record only the compared outputs, every second: reading the field outputs at every step
+    # would cost more than the loop
+    every = int(round(times[0] / DT))
+    res = run_cosimulation(project_fmus["ElasticPlate"], project_fmus["PlateController"], stop=10.0, step=DT,
+                           ordering="jacobi", progress=False, record=names, record_every=every)
     families = sorted({n.split("[")[0] for n in names})
     for t in times:
-        k = int(round(t / DT))
+        k = int(np.argmin(np.abs(res.time - t)))
+        assert res.time[k] == pytest.approx(t, abs=DT / 2)
         master = {n: float(res[n][k]) for n in names}
         for fam in families:
             members = [n for n in names if n.split("[")[0] == fam]

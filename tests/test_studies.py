@@ -37,7 +37,8 @@ def test_every_run_names_its_settings(quick):
         for c in cases:
             assert EXPLICIT_PLANT <= set(c.plant_values), (study, c.name)
             assert EXPLICIT_CONTROLLER <= set(c.controller_values), (study, c.name)
-            assert c.stop == studies.STOP and c.step == 1e-3 and "damping" not in c.plant_values
+            assert c.stop == (studies.QUICK_STOP if quick else studies.STOP) and c.step == 1e-3
+            assert "damping" not in c.plant_values
             lab = c.labels_dict
             # the designed rate follows 2 min(delta), whatever l (docs/main_job.md)
             if c.controller_values["control_enabled"]:
@@ -94,7 +95,7 @@ def test_all_quick_runs_end_to_end(project_fmus, tmp_path, capsys):
     # Jacobi on the plate's nx = 16 is refused by the plate: a row with the time, not a crash of the study
     rob = {r["variant"]: r for r in read_csv(out / "robustness.csv")}
     refused = rob["Jacobi, plate nx = 16"]
-    assert refused["status"] in ("diverged", "error") and 0 < refused["refused_at"] < studies.STOP, refused
+    assert refused["status"] in ("diverged", "error") and 0 < refused["refused_at"] < studies.QUICK_STOP, refused
     assert refused["error"] != ""
     assert rob["nominal"]["status"] == "ok" and math.isnan(rob["nominal"]["refused_at"])
     printed = capsys.readouterr().out.splitlines()
