@@ -127,6 +127,12 @@ class ControllerSettings:
     load_ramp: float = 0.5
     step_realization: str = "schur"
 
+    @property
+    def x1_condition(self) -> str:
+        """The observer's condition at x = 1 for the design: ``"collocated"`` (measured ``Y(1)``,
+        ``alpha(1)``, docs/collocated.md) or the paper's ``"corrected"`` one (docs/observer.md)."""
+        return "collocated" if self.collocated else "corrected"
+
     def __post_init__(self) -> None:
         if not isinstance(self.params, PlateParameters):
             raise ParameterError(f"params = {self.params!r} must be a PlateParameters")
@@ -185,7 +191,7 @@ class PlateControllerCore:
         self.transform = StationTransform(s.stations, p.L, s.N)
         self.root = np.sqrt([p.eps, p.mu1, p.mu2])
         sf = StateFeedbackDesign(s.delta)
-        od = ObserverDesign(s.l, x1_condition="collocated" if s.collocated else "corrected")
+        od = ObserverDesign(s.l, x1_condition=s.x1_condition)
         self.modes: list[OutputFeedback] = []
         for n in range(s.N + 1):
             ob = ModalObserver(p, n, od, nx=s.observer_nx, dt=self.dt, cache_dir=cache_dir)  # kernels: kernel_grid

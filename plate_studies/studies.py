@@ -75,9 +75,8 @@ STOP = 10.0
 QUICK_STOP = 2.0
 #: energy fit window: after the target's transport part (3.5 sqrt(eps)), before the grid-scale floor
 FIT = (3.5 * math.sqrt(PAPER.eps), FIT_END)
-#: the observer of the modal flutter spectra: the controller's default design (ControllerSettings, the
-#: same rule as PlateControllerCore: collocated or the paper's corrected observer)
-MODAL_X1_CONDITION = "collocated" if ControllerSettings().collocated else "corrected"
+#: the observer of the modal flutter spectra: the controller's default design (ControllerSettings)
+MODAL_X1_CONDITION = ControllerSettings().x1_condition
 #: the rate before the floor, as the paper scenario's (paper_scenario.early_fit_window, EARLY_FLOOR)
 EARLY_FIT = early_fit_window(PAPER)
 #: the two initial states of every study (keys of paper_scenario.INITIAL_STATES)
