@@ -48,6 +48,7 @@ from fmu_common.fmi_guard import HostError, deserialize_state, guarded, serializ
 from fmu_common.contract import (ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS, EXCHANGED, LOADS, PLATE_PARAMETER_DOC,
                                  field_x_grid, load_build_config)
 from fmu_plate.initial import IC_FILTER_CUTOFF, SMOOTH_AMPLITUDE, InitialStateSpec
+from fmu_plate.load_band import LOAD_BANDWIDTH
 from fmu_common.parameters import ParameterError, PlateParameters
 from fmu_plate.plate2d import (
     PlateError,
@@ -73,6 +74,13 @@ REAL_PARAMETERS: dict[str, tuple[float, str]] = {
                  "beta: n=0..3), or the smooth one if ic_smooth; 0 starts from rest (dimensionless)"),
     "dt_max": (1e-3, "longest internal trapezoidal step; longer communication steps are split into "
                "equal sub-steps (s, > 0)"),
+    "load_bandwidth": (LOAD_BANDWIDTH, "the boundary loads drive only the plate's eigenmodes up to this "
+                       "frequency; the modes above it keep the open plate's dynamics (growth at most "
+                       "0.0095 /s). A sampled loop cannot cancel content above its bandwidth, and the "
+                       "collocated law with one or two communication steps of delay (Jacobi hosts such "
+                       "as libcosim) drives the finer plates' edge modes above a few hundred rad/s "
+                       "unstable; 300 is stable with up to two steps of delay at 1 ms on every plate "
+                       "measured (docs/collocated.md, section 9.7). 1e9 drives every mode (rad/s, > 0)"),
 }
 
 #: Integer grid parameters: name -> (default, description).
@@ -91,7 +99,8 @@ BOOLEAN_PARAMETERS: dict[str, tuple[bool, str]] = {
                   "cos(pi y/L), zero velocities, times ic_scale, instead of the paper's (Boolean)"),
     "ic_filter": (_DEFAULT_IC.filter_cutoff is not None, f"remove from the initial state the eigenmodes whose "
                   f"x-wavenumber exceeds {IC_FILTER_CUTOFF} pi nx x_order (the grid's outlier branches, which "
-                  "it does not resolve; the top 27 % of the eigenmodes on the default grid): on the paper's "
+                  "it does not resolve; the top 27 % of the eigenmodes on the default grid) and those above "
+                  "load_bandwidth, which the loads do not reach: on the paper's "
                   "state that is 0.8 % of the mechanical energy (Omega_a changes by 0.9 %); without it the "
                   "closed loop stalls near 3e-4 E(0) on that content (docs/plate_initial_state.md, "
                   "section 5); false keeps the raw sampled state (Boolean)"),
@@ -211,7 +220,8 @@ class ElasticPlate(Fmi2Slave):
             # damping and dt_max are checked by PlateModel, ic_scale by InitialStateSpec (once each)
             spec = InitialStateSpec(scale=values["ic_scale"], smooth=self.ic_smooth,
                                     filter_cutoff=IC_FILTER_CUTOFF if self.ic_filter else None)
-            model = PlateModel(params, grid, damping=values["damping"], dt_max=values["dt_max"])
+            model = PlateModel(params, grid, damping=values["damping"], dt_max=values["dt_max"],
+                               load_bandwidth=values["load_bandwidth"])
             state = model.initial_state_from_spec(spec, t0=self._start_time)
         except (ParameterError, PlateError) as exc:  # logged by the guard, fmi2Error
             raise HostError(f"ElasticPlate initialization failed: {exc}") from exc

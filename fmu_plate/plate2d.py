@@ -66,6 +66,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
+from .load_band import LOAD_BANDWIDTH, check_load_bandwidth, driven_modes
 from .initial import (
     PAPER_BETA_MODES,
     PAPER_W_MODES,
@@ -616,6 +617,10 @@ class PlateModel:
     blowup_limit : float
         A step whose modal state norm is not finite or exceeds this is refused
         with :class:`PlateBlowUpError`.
+    load_bandwidth : float
+        The loads drive only the eigenmodes with frequency ``|Im lambda|`` up to this
+        [rad/s]; the others evolve as on the open plate (:mod:`fmu_plate.load_band`,
+        ``docs/model.md`` section 7). ``inf`` drives every mode.
     blocks : sequence of int, optional
         Transform indices k (0..ny) to build; all by default. The blocks are
         exactly decoupled, so a model restricted to the indices an initial state
@@ -641,6 +646,7 @@ class PlateModel:
         dt_max: float = 1e-3,
         blowup_limit: float = DEFAULT_BLOWUP_LIMIT,
         blocks: Sequence[int] | np.ndarray | None = None,
+        load_bandwidth: float = LOAD_BANDWIDTH,
     ) -> None:
         if not isinstance(params, PlateParameters):
             raise ParameterError(f"params must be PlateParameters, got {type(params).__name__}")
@@ -664,6 +670,7 @@ class PlateModel:
                 raise ParameterError("blocks must name at least one transform index")
         self.blocks = kidx
         self._all_blocks = kidx.size == ny + 1
+        self.load_bandwidth = check_load_bandwidth(load_bandwidth)
         g = self.grid
         self.xel = x_element_matrices(g.nx, g.x_order)
         self.ymat = y_matrices_q1(g.ny, params.L)
@@ -671,7 +678,8 @@ class PlateModel:
         self.y_nodes = self.ymat.nodes
         self.station_nodes = np.arange(g.stations) * g.ny_per_station
         self.stations = self.y_nodes[self.station_nodes]
-        key = (tuple(sorted(params.as_dict().items())), self.grid, self.damping, tuple(kidx.tolist()))
+        key = (tuple(sorted(params.as_dict().items())), self.grid, self.damping, tuple(kidx.tolist()),
+               self.load_bandwidth)
         with _DECOMP_LOCK:
             shared = _DECOMP_CACHE.get(key)
             if shared is not None:
@@ -845,7 +853,8 @@ class PlateModel:
             gram_h.append(Gh)
         self._lam = lam_all
         self._kx = kx_all
-        self._gain = gain_all
+        self._driven = driven_modes(lam_all, self.load_bandwidth)  # the load band (load_band.py)
+        self._gain = np.where(self._driven[..., None], gain_all, 0.0)
         self._Vinv = Vinv_all
         self._V_re = _re_rows(V_all)  # reconstruction q, v = Re(V z), as a real product
         self._gram_omega = sp.block_diag(gram_o, format="csr")
@@ -949,15 +958,23 @@ class PlateModel:
         cutoff = InitialStateSpec(filter_cutoff=cutoff).filter_cutoff
         return self._kx <= cutoff * self.x_resolution
 
-    def filter_state(self, state: PlateState, cutoff: float) -> PlateState:
-        """The state without its eigenmodes above ``cutoff`` times the x-resolution.
+    @property
+    def driven_modes(self) -> np.ndarray:
+        """Mask ``(n_blocks, n_modes)`` of the modes the loads drive (the load band)."""
+        return self._driven.copy()
 
-        The modes are exactly decoupled, so the coordinates that are kept evolve
-        as before: only the dropped content changes (``docs/plate_initial_state.md``).
+    def filter_state(self, state: PlateState, cutoff: float) -> PlateState:
+        """The state without its eigenmodes above ``cutoff`` times the x-resolution or above the load band.
+
+        What is kept is what the grid resolves and the loads can reach, so a
+        closed loop can remove all of it; what is dropped would stay at the
+        open plate's rate (``docs/plate_initial_state.md`` section 5,
+        ``docs/model.md`` section 7). The modes are exactly decoupled, so the
+        coordinates that are kept evolve as before.
         """
         if state.z.shape != self._lam.shape:
             raise PlateInputError(f"state has shape {state.z.shape}, expected {self._lam.shape}")
-        return PlateState(state.t, np.where(self.resolved_modes(cutoff), state.z, 0.0))
+        return PlateState(state.t, np.where(self.resolved_modes(cutoff) & self._driven, state.z, 0.0))
 
     # ------------------------------------------------------------------ states
     def rest_state(self, t0: float = 0.0) -> PlateState:

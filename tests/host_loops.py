@@ -19,10 +19,16 @@ from typing import Mapping, Sequence
 import numpy as np
 
 
-def run_libcosim(fmus: Mapping[str, Path], step: float, times: Sequence[float]) -> dict[float, dict[str, float]]:
-    """Run the default closed loop in libcosim; the plant's Real outputs at ``times``.
+#: Start values of the plant by name (an Integer, Real or Boolean parameter).
+PlantValues = Mapping[str, "int | float | bool"]
 
-    ``step`` and ``times`` must be whole nanoseconds (libcosim's time unit).
+
+def run_libcosim(fmus: Mapping[str, Path], step: float, times: Sequence[float],
+                 plant_values: PlantValues | None = None) -> dict[float, dict[str, float]]:
+    """Run the closed loop in libcosim; the plant's Real outputs at ``times``.
+
+    ``step`` and ``times`` must be whole nanoseconds (libcosim's time unit); ``plant_values``
+    are set as initial values (the defaults otherwise).
     """
     from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
@@ -46,6 +52,14 @@ def run_libcosim(fmus: Mapping[str, Path], step: float, times: Sequence[float]) 
         for n, r, c in variables[src]:
             if c == CosimVariableCausality.OUTPUT.value and n in inputs:
                 ex.connect_real_variables(index[src], r, index[dst], inputs[n])
+    plant = index["ElasticPlate"]
+    by_name = {v.name.decode(): (v.reference, v.type) for v in ex.slave_variables(plant)}
+    setters = {CosimVariableType.REAL.value: ex.real_initial_value,
+               CosimVariableType.INTEGER.value: ex.integer_initial_value,
+               CosimVariableType.BOOLEAN.value: ex.boolean_initial_value}
+    for name, value in (plant_values or {}).items():
+        ref, kind = by_name[name]
+        setters[kind](plant, ref, value)
     observer = CosimObserver.create_last_value()
     ex.add_observer(observer)
     outputs = [(n, r) for n, r, c in variables["ElasticPlate"] if c == CosimVariableCausality.OUTPUT.value]
@@ -59,11 +73,13 @@ def run_libcosim(fmus: Mapping[str, Path], step: float, times: Sequence[float]) 
     return result
 
 
-def run_plain_fmpy(fmus: Mapping[str, Path], step: float, times: Sequence[float]) -> dict[float, dict[str, float]]:
-    """Run the default closed loop in a plain fmpy Jacobi loop; the plant's Real outputs at ``times``.
+def run_plain_fmpy(fmus: Mapping[str, Path], step: float, times: Sequence[float],
+                   plant_values: PlantValues | None = None) -> dict[float, dict[str, float]]:
+    """Run the closed loop in a plain fmpy Jacobi loop; the plant's Real outputs at ``times``.
 
     The step passed at ``t_k = k step`` is ``(k+1) step - k step`` in doubles, as libcosim
-    passes it; ``times`` must be communication points.
+    passes it; ``times`` must be communication points. ``plant_values`` are set before
+    initialization.
     """
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
@@ -77,6 +93,8 @@ def run_plain_fmpy(fmus: Mapping[str, Path], step: float, times: Sequence[float]
             s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmus[name]), str(work / name)),
                           modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
             s.instantiate()
+            if name == "ElasticPlate":
+                _set_start_values(s, md, plant_values or {})
             s.setupExperiment(startTime=0.0)
             s.enterInitializationMode()
             s.exitInitializationMode()
@@ -114,6 +132,14 @@ def run_plain_fmpy(fmus: Mapping[str, Path], step: float, times: Sequence[float]
         return result
     finally:
         shutil.rmtree(work, ignore_errors=True)
+
+
+def _set_start_values(slave, md, values: PlantValues) -> None:
+    """Set ``values`` on an instantiated fmpy slave by name, with the setter of each variable's type."""
+    types = {v.name: (v.valueReference, v.type) for v in md.modelVariables}
+    for name, value in values.items():
+        ref, kind = types[name]
+        {"Real": slave.setReal, "Integer": slave.setInteger, "Boolean": slave.setBoolean}[kind]([ref], [value])
 
 
 def max_jitter(step: float, n_steps: int) -> float:

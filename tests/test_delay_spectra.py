@@ -2,8 +2,10 @@
 
 Plant: the degree-4 finite-element mode of 12 elements (48 node intervals, the resolution of
 the 50-cell observer), exact zero-order hold at 1 ms; n = 1, delta = 1, l = 20,
-``x1_extrapolation = 0.5``. The bounds sit between the measured values of section 9 and
-the thresholds that matter, so a change of mechanism fails them.
+``x1_extrapolation = 0.5``. The fixture ``loop`` drives every mode of the plant (the mechanism
+of sections 9.2 to 9.6); ``banded`` drives only the load band, as the plate FMU does by
+default (section 9.7). The bounds sit between the measured values of section 9 and the
+thresholds that matter, so a change of mechanism fails them.
 """
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ import numpy as np
 import pytest
 
 from fmu_common.parameters import PlateParameters
+from fmu_plate.load_band import LOAD_BANDWIDTH
 from verification.edge_plant import EdgePlantSpec, FEMEdgePlant
 from verification.spectra import (SpectrumCase, controller_step, delayed_sampled_loop, output_feedback,
                                   worst_eigenvalue)
@@ -29,7 +32,13 @@ def loop():
     of = OutputFeedback(of.observer, of.Kz, of.Ky, of.Kx, 0.5)
     of.observer.discretize(DT, of.observer.hold)
     of._build_step()
-    return of, FEMEdgePlant(PlateParameters(), 1, EdgePlantSpec(12))
+    return of, FEMEdgePlant(PlateParameters(), 1, EdgePlantSpec(12, load_bandwidth=math.inf))
+
+
+@pytest.fixture(scope="module")
+def banded(loop):
+    """The same feedback on the same plant with the plate FMU's default load band."""
+    return loop[0], FEMEdgePlant(PlateParameters(), 1, EdgePlantSpec(12))
 
 
 def growth(loop, delay: int, wc: float = math.inf) -> tuple[float, float]:
@@ -78,3 +87,38 @@ def test_the_estimate_in_the_law_leaves_a_slow_growth_only(loop, delay):
     # measured +0.088 / +0.100 /s at 141 rad/s: no fast blow-up, but above the 0.05 bound
     g, f = growth(loop, delay, wc=0.0)
     assert 0.05 < g < 0.2 and 100.0 < f < 200.0
+
+
+def test_edge_plant_defaults_to_the_plate_fmus_load_band():
+    assert EdgePlantSpec(12).load_bandwidth == LOAD_BANDWIDTH
+
+
+@pytest.mark.parametrize("delay", [0, 1, 2])
+def test_the_load_band_keeps_delayed_loops_at_the_open_plates_rate(banded, delay):
+    # measured +0.0000 /s for delay 0, 1, 2 (section 9.7); the issue's moonshot is 0.0105,
+    # about the open plate's 0.0095: no mode may grow faster than the open plate
+    g, _ = growth(banded, delay)
+    assert g < 0.0105
+
+
+def test_driven_modes_outside_the_band_keep_their_open_loop_step(banded):
+    # the projector commutes with the plant: the loads reach no mode above the band, and the
+    # modes inside it exactly as without the band (1e-9 of the largest gain: the eigenbasis solve)
+    plant = banded[1]
+    full = FEMEdgePlant(PlateParameters(), 1, EdgePlantSpec(12, load_bandwidth=math.inf))
+    P = plant.driven_projector()
+    np.testing.assert_allclose(P @ P, P, rtol=0, atol=1e-9)
+    _, gam = plant.propagator(DT)
+    _, gam_full = full.propagator(DT)
+    np.testing.assert_allclose(gam, P @ gam_full, rtol=0, atol=1e-9 * np.abs(gam_full).max())
+
+
+def test_the_band_is_stable_with_two_steps_of_delay_on_the_twice_finer_plant():
+    # docs/collocated.md section 9.7: delta = 5, 25 elements, two steps of delay: +0.0061 /s with
+    # the 300 rad/s band, +27.8 /s (604 rad/s) with 400 rad/s; the bound separates the two
+    from verification.delay_sweep import DelayCase, delay_growth
+
+    g, _ = delay_growth(DelayCase(n=1, delta=5.0, nel=25, delay=2))
+    assert g < 0.0105
+    g400, f400 = delay_growth(DelayCase(n=1, delta=5.0, nel=25, delay=2, load_bandwidth=400.0))
+    assert g400 > 10.0 and f400 > 500.0

@@ -188,26 +188,30 @@ def test_libcosim_loads_both_fmus_without_a_warning(project_fmus):
 
 
 @pytest.mark.slow
-def test_default_closed_loop_is_the_same_in_three_hosts(project_fmus):
-    """libcosim, cosim.master (Jacobi) and a plain fmpy loop, the default loop, 1 ms, 10 s.
+def test_jacobi_loop_on_a_finer_plate_is_the_same_in_three_hosts_and_converges(project_fmus):
+    """libcosim, cosim.master (Jacobi) and a plain fmpy loop: the default pair with the plate at
+    ``nx = 16``, 1 ms, 10 s (docs/collocated.md section 9.7: this loop blew up at 0.8 s before the
+    load band).
 
     Tolerance 1e-9 of each output family's largest magnitude: the hosts differ only in how
     they pass time (step sizes jitter by up to 1.2e-12 relative), which the FMUs snap away
     (docs/hosts.md, section 3, where the three agree bit for bit); the margin allows for a
-    host's own summation order. ``alpha_x`` (zero at the free edge) must then be exactly zero.
+    host's own summation order. The energy must fall below 1e-4 of its start (measured
+    4.2e-6 in process, section 9.7).
     """
     pytest.importorskip("libcosimpy")
     from cosim.master import run_cosimulation
 
-    times = (1.0, 10.0)
-    libcosim = run_libcosim(project_fmus, DT, times)
-    plain = run_plain_fmpy(project_fmus, DT, times)
+    times, finer = (1.0, 10.0), {"nx": 16}
+    libcosim = run_libcosim(project_fmus, DT, times, finer)
+    plain = run_plain_fmpy(project_fmus, DT, times, finer)
     names = list(libcosim[1.0])
     # record only the compared outputs, every second: reading the field outputs at every step
     # would cost more than the loop
     every = int(round(times[0] / DT))
     res = run_cosimulation(project_fmus["ElasticPlate"], project_fmus["PlateController"], stop=10.0, step=DT,
-                           ordering="jacobi", progress=False, record=names, record_every=every)
+                           ordering="jacobi", progress=False, record=names, record_every=every,
+                           plant_start_values=finer)
     families = sorted({n.split("[")[0] for n in names})
     for t in times:
         k = int(np.argmin(np.abs(res.time - t)))
@@ -220,3 +224,5 @@ def test_default_closed_loop_is_the_same_in_three_hosts(project_fmus):
             for other in (master, plain[t]):
                 assert_allclose([other[n] for n in members], ref, rtol=0, atol=1e-9 * scale,
                                 err_msg=f"{fam} at t = {t}")
+    energy = res["energy"]
+    assert energy[-1] / energy[0] < 1e-4

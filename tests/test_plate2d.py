@@ -15,6 +15,7 @@ from fmu_plate.initial import (
     smooth_initial_fields,
 )
 from fmu_common.parameters import ParameterError, PlateParameters
+from fmu_plate.load_band import LOAD_BANDWIDTH
 from fmu_plate.plate2d import (
     PlateBlowUpError,
     PlateGrid,
@@ -475,3 +476,30 @@ def test_paper_state_unresolved_share_and_smooth_state_has_none():
                        for m in (top30, above)]
     np.testing.assert_allclose(share["paper"], [2.28e-3, 9.02e-3], rtol=0.01, atol=0)
     assert max(share["smooth"]) < 1e-8  # measured 2.8e-9: interpolation of sin(pi x) by quartics
+
+
+# --------------------------------------------------------------------------- the load band (docs/model.md, section 7)
+def test_loads_drive_only_the_load_band():
+    """Modes above load_bandwidth keep the open plate's step; the others are forced exactly as
+    with every mode driven (decoupled modes: only the gains change)."""
+    grid = PlateGrid(nx=8, x_order=4, ny_per_station=1, stations=5)
+    banded, full = PlateModel(PAPER, grid), PlateModel(PAPER, grid, load_bandwidth=math.inf)
+    driven = banded.driven_modes
+    freq = np.abs(banded._lam.imag)
+    np.testing.assert_array_equal(driven, freq <= LOAD_BANDWIDTH)
+    assert (~driven).sum() > 0 and full.driven_modes.all()
+    U = (np.linspace(0, 0.1, 5), np.full(5, 0.02), np.sin(np.arange(5.0)))
+    start = banded.initial_state(ic_filter=None)
+    a, b = banded.advance(start, 1e-3, 200, *U), full.advance(start, 1e-3, 200, *U)
+    free = banded.advance(start, 1e-3, 200)
+    np.testing.assert_array_equal(a.z[~driven], free.z[~driven])
+    np.testing.assert_allclose(a.z[driven], b.z[driven], rtol=0, atol=1e-14 * np.abs(b.z).max())
+    # the initial-state filter keeps only what is resolved and driven
+    filt = banded.initial_state()
+    assert not np.any(filt.z[~driven]) and np.any(start.z[~driven])
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, math.nan, "fast"])
+def test_load_bandwidth_is_validated(bad):
+    with pytest.raises(ParameterError, match="load_bandwidth"):
+        PlateModel(PAPER, PlateGrid(nx=2, x_order=2, ny_per_station=1, stations=5), load_bandwidth=bad)

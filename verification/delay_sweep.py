@@ -2,13 +2,13 @@
 
 For each case: the collocated output feedback of one mode (observer ``observer_nx`` cells,
 ``x1_extrapolation = 0.5`` as the controller's default), optionally with the roll-off of
-:mod:`fmu_controller.x1_rolloff`, closed through :class:`verification.edge_plant.FEMEdgePlant`
+:mod:`verification.x1_rolloff`, closed through :class:`verification.edge_plant.FEMEdgePlant`
 sampled at ``dt`` with ``delay`` communication steps (0: Gauss-Seidel, 1: Jacobi, more: an
 extra delay). The result is the worst eigenvalue of the one-step map: its growth rate
 ``ln|mu| / dt`` [1/s] and its frequency ``|arg mu| / dt`` [rad/s].
 
-Run ``python -m verification.delay_sweep [--n ..] [--delta ..] [--nel ..] [--delay ..] [--wc ..]``
-(one JSON line per case). ``--plate NX ORDERING`` instead runs the 2-D plate in process with the
+Run ``python -m verification.delay_sweep [--n ..] [--delta ..] [--nel ..] [--delay ..] [--wc ..]
+[--bandwidth ..]`` (one JSON line per case; the plant's load band defaults to the plate FMU's). ``--plate NX ORDERING`` instead runs the 2-D plate in process with the
 FMUs' numerics (``plate_studies.inprocess.exchange_step``), the controller's law replaced by the
 roll-off of ``--wc`` (:func:`plate_run`).
 """
@@ -24,11 +24,12 @@ import numpy as np
 
 from fmu_common.parameters import PlateParameters
 from fmu_controller.output_feedback import OutputFeedback
+from fmu_plate.load_band import LOAD_BANDWIDTH
 from verification.x1_rolloff import rolloff_step
 from verification.edge_plant import EdgePlantSpec, FEMEdgePlant
 from verification.spectra import SpectrumCase, delayed_sampled_loop, output_feedback, worst_eigenvalue
 
-__all__ = ["DelayCase", "delay_spectrum", "delay_growth", "band_rate", "plate_run", "main"]
+__all__ = ["DelayCase", "delay_spectrum", "delay_growth", "band_rate", "assigned_bandwidth", "plate_run", "main"]
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,9 @@ class DelayCase:
         Roll-off corner [rad/s] (``inf``: the collocated law, 0: the estimate alone).
     order : int
         Roll-off order.
+    load_bandwidth : float
+        The plant's load band [rad/s] (:mod:`fmu_plate.load_band`; ``inf``: every mode driven,
+        the plant of ``docs/collocated.md`` sections 9.2 to 9.6).
     """
 
     n: int
@@ -62,6 +66,7 @@ class DelayCase:
     l: float = 20.0
     dt: float = 1e-3
     time: str = "exact"
+    load_bandwidth: float = LOAD_BANDWIDTH
 
 
 def delay_spectrum(case: DelayCase, params: PlateParameters | None = None) -> np.ndarray:
@@ -72,7 +77,7 @@ def delay_spectrum(case: DelayCase, params: PlateParameters | None = None) -> np
     of = OutputFeedback(of.observer, of.Kz, of.Ky, of.Kx, x1_extrapolation=0.5)
     of.observer.discretize(case.dt, of.observer.hold)
     of._build_step()
-    plant = FEMEdgePlant(params, case.n, EdgePlantSpec(case.nel, time=case.time))
+    plant = FEMEdgePlant(params, case.n, EdgePlantSpec(case.nel, time=case.time, load_bandwidth=case.load_bandwidth))
     T = delayed_sampled_loop(rolloff_step(of, case.wc, case.order), plant, case.dt, case.delay)
     return np.linalg.eigvals(T)
 
@@ -86,11 +91,24 @@ def band_rate(mu: np.ndarray, dt: float, below: float = 30.0) -> float:
     """Largest ``ln|mu| / dt`` among the eigenvalues below ``below`` rad/s: the rate the
     assigned delta becomes (``docs/collocated.md``, section 9.4, the trade)."""
     f = np.abs(np.angle(mu)) / dt
-    return float(np.log(np.abs(mu[f < below])).max() / dt)
+    m = np.abs(mu[f < below])
+    return float(np.log(m[m > 0.0]).max() / dt)  # exact zeros: the delay registers' and nilpotent parts
+
+
+def assigned_bandwidth(mu: np.ndarray, dt: float, delta: float, tol: float = 0.1) -> float:
+    """Frequency [rad/s] below which every eigenvalue decays at ``(1 - tol) delta`` or faster.
+
+    The lowest frequency ``|arg mu| / dt`` of an eigenvalue with ``ln|mu| / dt > -(1 - tol) delta``
+    (``docs/collocated.md`` section 9.7: the band where the loop assigns delta to 10 %); 0 when
+    even the slowest one misses it, the Nyquist frequency ``pi / dt`` when none does.
+    """
+    rate, f = np.log(np.maximum(np.abs(mu), 1e-300)) / dt, np.abs(np.angle(mu)) / dt
+    slow = rate > -(1.0 - tol) * delta
+    return float(f[slow].min()) if slow.any() else math.pi / dt
 
 
 def plate_run(nx: int, ordering: str, wc: float, delta: float, stop: float, smooth: bool,
-              l: float = 20.0) -> dict:
+              l: float = 20.0, load_bandwidth: float = LOAD_BANDWIDTH) -> dict:
     """The plate (``nx`` quartic elements in x) with N = 3 and the roll-off law, in process.
 
     Each mode's law rows of ``step_matrix`` are replaced by :func:`rolloff_step`'s (``wc = 0``
@@ -114,12 +132,14 @@ def plate_run(nx: int, ordering: str, wc: float, delta: float, stop: float, smoo
         S[no:] = np.hstack([Ac[iu, :no], Ac[iu, no:no + nm], Bc[iu], Ac[iu, iu]])
         md.step_matrix = S
     core.reset()
-    plant = PlateModel(PlateParameters(), PlateGrid(nx=nx, stations=s.stations), dt_max=1e-3)
+    plant = PlateModel(PlateParameters(), PlateGrid(nx=nx, stations=s.stations), dt_max=1e-3,
+                       load_bandwidth=load_bandwidth)
     st = plant.initial_state(1.0, smooth=smooth, ic_filter=None if smooth else IC_FILTER_CUTOFF)
     e0 = plant.energy(st)
     y = plant.edge_measurements(st)
     u = core.start(y)
-    out = {"nx": nx, "ordering": ordering, "wc": str(wc), "delta": delta, "smooth": smooth, "E": []}
+    out = {"nx": nx, "ordering": ordering, "wc": str(wc), "delta": delta, "smooth": smooth,
+           "load_bandwidth": str(load_bandwidth), "E": []}
     try:
         for k in range(1, int(round(stop / 1e-3)) + 1):
             st, y, u = exchange_step(plant, core, st, y, u, 1e-3, ordering)
@@ -137,7 +157,8 @@ def _cases(args) -> list[DelayCase]:
             for nel in args.nel:
                 for d in args.delay:
                     for wc in args.wc:
-                        out.append(DelayCase(n, delta, nel, d, wc, args.order))
+                        for bw in args.bandwidth:
+                            out.append(DelayCase(n, delta, nel, d, wc, args.order, load_bandwidth=bw))
     return out
 
 
@@ -150,6 +171,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--delay", type=int, nargs="+", default=[0, 1, 2, 3])
     ap.add_argument("--wc", type=float, nargs="+", default=[math.inf])
     ap.add_argument("--order", type=int, default=1)
+    ap.add_argument("--bandwidth", type=float, nargs="+", default=[LOAD_BANDWIDTH],
+                    help="the plant's load band [rad/s]; inf drives every mode")
     ap.add_argument("--plate", nargs=2, metavar=("NX", "ORDERING"))
     ap.add_argument("--stop", type=float, default=10.0)
     ap.add_argument("--smooth", action="store_true")
@@ -157,14 +180,16 @@ def main(argv: list[str] | None = None) -> int:
     if args.plate:
         for wc in args.wc:
             for delta in args.delta:
-                print(json.dumps(plate_run(int(args.plate[0]), args.plate[1], wc, delta, args.stop, args.smooth)),
-                      flush=True)
+                for bw in args.bandwidth:
+                    print(json.dumps(plate_run(int(args.plate[0]), args.plate[1], wc, delta, args.stop, args.smooth,
+                                               load_bandwidth=bw)), flush=True)
         return 0
     for case in _cases(args):
         mu = delay_spectrum(case)
         g, f = worst_eigenvalue(mu, case.dt)
-        row = asdict(case) | {"growth": g, "frequency": f, "rate_below_30": band_rate(mu, case.dt)}
-        row["wc"] = str(row["wc"])
+        row = asdict(case) | {"growth": g, "frequency": f, "rate_below_30": band_rate(mu, case.dt),
+                              "assigned_below": assigned_bandwidth(mu, case.dt, case.delta)}
+        row["wc"], row["load_bandwidth"] = str(row["wc"]), str(row["load_bandwidth"])
         print(json.dumps(row), flush=True)
     return 0
 

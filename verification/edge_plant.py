@@ -33,6 +33,7 @@ import scipy.linalg as sla
 
 from fmu_common.parameters import PlateParameters
 from fmu_controller.riemann import RiemannModel
+from fmu_plate.load_band import LOAD_BANDWIDTH
 from verification.timoshenko import TimoshenkoFEM
 
 __all__ = ["EdgePlantSpec", "FEMEdgePlant", "PLANT_TIME_SCHEMES"]
@@ -53,11 +54,16 @@ class EdgePlantSpec:
         Lagrange degree (4 is the plate FMU's default ``x_order``).
     time : {"exact", "trapezoid"}
         Discretization over a communication step (module docstring).
+    load_bandwidth : float
+        The loads drive only the eigenmodes with ``|Im lambda| <= load_bandwidth`` [rad/s],
+        as the plate FMU's ``load_bandwidth`` (:mod:`fmu_plate.load_band`, its default);
+        ``inf`` drives every mode (the plant of ``docs/collocated.md`` section 9.2).
     """
 
     nel: int
     degree: int = 4
     time: str = "exact"
+    load_bandwidth: float = LOAD_BANDWIDTH
 
     def __post_init__(self) -> None:
         for name, low in (("nel", 1), ("degree", 2)):
@@ -66,6 +72,8 @@ class EdgePlantSpec:
                 raise ValueError(f"{name} = {v!r} must be an integer >= {low}")
         if self.time not in PLANT_TIME_SCHEMES:
             raise ValueError(f"time = {self.time!r} must be one of {PLANT_TIME_SCHEMES}")
+        if not float(self.load_bandwidth) > 0.0:
+            raise ValueError(f"load_bandwidth = {self.load_bandwidth!r} must be > 0 (inf: every mode)")
 
 
 class FEMEdgePlant:
@@ -114,11 +122,26 @@ class FEMEdgePlant:
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt = {dt!r} must be a positive finite number")
         if self.spec.time == "exact":
-            return self.fem._propagator(dt)
-        A, B = self.fem.A, self.fem.B
-        I = np.eye(self.n_state)
-        lu = sla.lu_factor(I - 0.5 * dt * A)
-        return sla.lu_solve(lu, I + 0.5 * dt * A), sla.lu_solve(lu, dt * B)
+            Phi, Gam = self.fem._propagator(dt)
+        else:
+            A, B = self.fem.A, self.fem.B
+            I = np.eye(self.n_state)
+            lu = sla.lu_factor(I - 0.5 * dt * A)
+            Phi, Gam = sla.lu_solve(lu, I + 0.5 * dt * A), sla.lu_solve(lu, dt * B)
+        return Phi, self.driven_projector() @ Gam
+
+    def driven_projector(self) -> np.ndarray:
+        """The spectral projector onto the eigenmodes the loads drive (identity for ``inf``).
+
+        It commutes with the plant's generator, so the modes outside it evolve as the
+        unloaded plant's; the loads reach the others exactly as without the band.
+        """
+        if math.isinf(self.spec.load_bandwidth):
+            return np.eye(self.n_state)
+        lam, V = sla.eig(self.fem.A)
+        keep = np.abs(lam.imag) <= self.spec.load_bandwidth
+        W = sla.solve(V, np.eye(self.n_state))
+        return (V[:, keep] @ W[keep]).real
 
     def open_loop_abscissa(self, dt: float) -> float:
         """Largest ``ln|mu| / dt`` of the unloaded plant's step [1/s]."""
