@@ -101,9 +101,10 @@ BOOLEAN_PARAMETERS: dict[str, tuple[bool, str]] = {
                   f"x-wavenumber exceeds {IC_FILTER_CUTOFF} pi nx x_order (the grid's outlier branches, which "
                   "it does not resolve; the top 27 % of the eigenmodes on the default grid) and those above "
                   "load_bandwidth, which the loads do not reach: on the paper's "
-                  "state that is 0.8 % of the mechanical energy (Omega_a changes by 0.9 %); without it the "
-                  "closed loop stalls near 3e-4 E(0) on that content (docs/plate_initial_state.md, "
-                  "section 5); false keeps the raw sampled state (Boolean)"),
+                  "state that is 0.8 % of the mechanical energy (Omega_a changes by 0.9 %); without it that "
+                  "content stays, about 9e-3 E(0) at t = 10 in the closed loop, since the part above "
+                  "load_bandwidth is never driven (docs/plate_initial_state.md, section 5); false keeps "
+                  "the raw sampled state (Boolean)"),
 }
 
 # value kinds of the real buffer (_EDGE: both edges' measurements, computed together)

@@ -8,9 +8,10 @@ extra delay). The result is the worst eigenvalue of the one-step map: its growth
 ``ln|mu| / dt`` [1/s] and its frequency ``|arg mu| / dt`` [rad/s].
 
 Run ``python -m verification.delay_sweep [--n ..] [--delta ..] [--nel ..] [--delay ..] [--wc ..]
-[--bandwidth ..]`` (one JSON line per case; the plant's load band defaults to the plate FMU's). ``--plate NX ORDERING`` instead runs the 2-D plate in process with the
-FMUs' numerics (``plate_studies.inprocess.exchange_step``), the controller's law replaced by the
-roll-off of ``--wc`` (:func:`plate_run`).
+[--bandwidth ..]`` (one JSON line per case; the plant's load band defaults to the plate FMU's).
+``--plate NX ORDERING`` instead runs the 2-D plate in process with the FMUs' numerics
+(``plate_studies.inprocess.exchange_step``), the controller's law replaced by the roll-off of
+``--wc`` (:func:`plate_run`).
 """
 from __future__ import annotations
 
