@@ -189,9 +189,9 @@ def test_libcosim_loads_both_fmus_without_a_warning(project_fmus):
 
 @pytest.mark.slow
 def test_jacobi_loop_on_a_finer_plate_is_the_same_in_three_hosts_and_converges(project_fmus):
-    """libcosim, cosim.master (Jacobi) and a plain fmpy loop: the default pair with the plate at
-    ``nx = 16``, 1 ms, 10 s (docs/collocated.md section 9.7: this loop blew up at 0.8 s before the
-    load band).
+    """libcosim and cosim.master (Jacobi), 10 s, and a plain fmpy loop, 1 s: the default pair with
+    the plate at ``nx = 16``, 1 ms (docs/collocated.md section 9.7: this loop blew up at 0.8 s
+    before the load band).
 
     Tolerance 1e-9 of each output family's largest magnitude: the hosts differ only in how
     they pass time (step sizes jitter by up to 1.2e-12 relative), which the FMUs snap away
@@ -204,7 +204,9 @@ def test_jacobi_loop_on_a_finer_plate_is_the_same_in_three_hosts_and_converges(p
 
     times, finer = (1.0, 10.0), {"nx": 16}
     libcosim = run_libcosim(project_fmus, DT, times, finer)
-    plain = run_plain_fmpy(project_fmus, DT, times, finer)
+    # the plain loop shares libcosim's time arithmetic; its first second checks that, and keeps
+    # the suite's time (docs/hosts.md, section 3)
+    plain = run_plain_fmpy(project_fmus, DT, times[:1], finer)
     names = list(libcosim[1.0])
     # record only the compared outputs, every second: reading the field outputs at every step
     # would cost more than the loop
@@ -221,7 +223,9 @@ def test_jacobi_loop_on_a_finer_plate_is_the_same_in_three_hosts_and_converges(p
             members = [n for n in names if n.split("[")[0] == fam]
             ref = np.array([libcosim[t][n] for n in members])
             scale = np.abs(ref).max()
-            for other in (master, plain[t]):
+            for other in (master, plain.get(t)):
+                if other is None:
+                    continue
                 assert_allclose([other[n] for n in members], ref, rtol=0, atol=1e-9 * scale,
                                 err_msg=f"{fam} at t = {t}")
     energy = res["energy"]
