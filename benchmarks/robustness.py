@@ -16,9 +16,15 @@ Two sweeps, both on dask (``plate_studies.sweep``: a local cluster of ``--worker
   ``2 min(delta_i)`` (:func:`plate_studies.paper_scenario.designed_energy_rate`; the observer
   gains set no cap, docs/main_job.md).
 
+* ``--cap`` instead: the cap map (:mod:`verification.cap_map`), the largest delta each
+  realization assigns to 10 %, for n = 0..3, plants 1, 2 and 4 times finer than the observer,
+  the continuous loop and the loop sampled at 1 ms (Gauss-Seidel, the controller's
+  ``x1_extrapolation``), with the capping eigenvalue's frequency and mechanism.
+
 Usage::
 
     python benchmarks/robustness.py [--json] [--only spectra|plate] [--quick] [--workers 2]
+    python benchmarks/robustness.py --cap [--observer-nx 50 100] [--quick] [--json]
 
 ``--json`` prints one object ``{"spectra": [...], "plate": [...]}`` (the rows of ``docs/robustness.json``);
 without it, two tables. ``--quick`` keeps n = 1 and observer_nx = 50 in the spectra and
@@ -39,6 +45,7 @@ sys.path.insert(0, str(REPO))
 from plate_studies.paper_scenario import FIT_END, designed_energy_rate  # noqa: E402
 from plate_studies.sweep import Case, CaseOptions, FmuBundle, local_client, map_parallel, run_sweep  # noqa: E402
 from fmu_common.parameters import PlateParameters  # noqa: E402
+from verification.cap_map import CapCase, cap_row  # noqa: E402
 from verification.spectra import SpectrumCase, closed_loop_abscissa  # noqa: E402
 
 PAPER = PlateParameters()
@@ -99,6 +106,25 @@ def plate_row(row: dict) -> dict:
     return out
 
 
+def cap_cases(observer_nx: tuple[int, ...], quick: bool = False) -> list[CapCase]:
+    """The cap map's rows, largest problems first."""
+    ns, factors = ((1,), (2,)) if quick else ((0, 1, 2, 3), (1, 2, 4))
+    cases = [CapCase(n, onx, f, loop) for n, onx, f, loop in
+             itertools.product(ns, observer_nx, factors, ("continuous", "sampled"))]
+    return sorted(cases, key=lambda c: -(c.factor + 1) * c.observer_nx)
+
+
+def print_cap(rows: list[dict]) -> None:
+    """The cap map as a table."""
+    print(f"{'realization':>18} {'obs':>4} {'n':>2} {'plant':>5} {'loop':>10} {'cap':>4} {'miss':>5} "
+          f"{'rate':>7} {'omega':>7} {'cells/wl':>8}  mechanism")
+    for r in rows:
+        miss = (f"{r['miss_delta']:>5g} {r['miss_rate']:>7.3f} {r['miss_frequency']:>7.1f} "
+                f"{r['cells_per_wavelength']:>8.1f}  {r['mechanism']}") if "miss_delta" in r else "    -  (every delta tried)"
+        print(f"{r['realization']:>18} {r['observer_nx']:>4} {r['n']:>2} {r['factor']:>4}x {r['loop']:>10} "
+              f"{r['cap']:>4g} {miss}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
@@ -106,7 +132,21 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scheduler", default=None)
+    ap.add_argument("--cap", action="store_true", help="the cap map instead of the two sweeps")
+    ap.add_argument("--observer-nx", type=int, nargs="+", default=[50])
     a = ap.parse_args(argv)
+    if a.cap:
+        cases = cap_cases(tuple(a.observer_nx), a.quick)
+        with local_client(a.workers, a.scheduler) as client:
+            rows = map_parallel(cap_row, cases, client=client, title="cap",
+                                names=[f"{c.n}-{c.observer_nx}-{c.factor}-{c.loop}" for c in cases])
+        rows = sorted(rows, key=lambda r: (r.get("observer_nx", 0), r.get("n", 0), r.get("factor", 0),
+                                           r.get("loop", "")))
+        if a.json:
+            print(json.dumps({"cap": rows}, indent=1))
+        else:
+            print_cap(rows)
+        return 0
     out: dict[str, list] = {"spectra": [], "plate": []}
     # One cluster per sweep: an FMU's slave imports the project's packages into its worker's
     # sys.modules, so a worker that ran the in-process spectra must not host FMUs afterwards

@@ -35,6 +35,7 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variab
 from pythonfmu.enums import Fmi2Status
 
 from fmu_controller.controller import MEASUREMENTS, ControllerSettings, MeasurementError, PlateControllerCore
+from fmu_controller.assigned_rates import rate_warning
 from fmu_common import state_bytes
 from fmu_common.host_steps import same_step
 from fmu_common.fmi_guard import HostError, deserialize_state, guarded, serialize_state, vr_index
@@ -228,6 +229,10 @@ class PlateController(Fmi2Slave):
             self.core = PlateControllerCore(settings, dt=1e-3)
         except ValueError as exc:
             raise HostError(f"PlateController initialization failed: {exc}") from exc
+        # what the realization assigns, from the cap map (fmu_controller/assigned_rates.py)
+        warning = rate_warning(settings.delta, settings.observer_nx, settings.collocated)
+        if warning is not None:
+            self.log(warning, Fmi2Status.warning)
         self._settings = {v.name: self._plain(getattr(self, v.name)) for v in self.vars.values()
                           if v.causality == Fmi2Causality.parameter}
         self._settings.update(stations=NS, field_rows=NXF)

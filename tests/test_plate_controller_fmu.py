@@ -272,3 +272,17 @@ def test_runs_in_a_fresh_process_from_a_folder_with_only_the_fmu(ctrl, tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "ROWS 11 0.0" in proc.stdout, proc.stdout
     assert sorted(p.name for p in work.iterdir()) == ["PlateController.fmu"]
+
+
+@pytest.mark.parametrize("delta, warned", [(5.0, True), (1.0, False)])
+def test_initialization_warns_when_delta_exceeds_the_cap(ctrl, delta, warned):
+    # fmu_controller/assigned_rates.py: the default observer grid assigns delta to 10 % up to 1.5
+    start = {"N": 1, "kernel_dx": 0.04, **{f"delta{i}": delta for i in (1, 2, 3)}}
+    fmu = Instance(ctrl, f"cap-{delta:g}", start)
+    try:
+        logged = [(st, m) for st, m in fmu.log if "exceeds what the collocated design" in m]
+        assert bool(logged) == warned, fmu.log
+        if warned:
+            assert logged[0][0] == 1  # fmi2Warning
+    finally:
+        fmu.free()

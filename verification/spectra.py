@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fmu_controller.controller import ControllerSettings
 from fmu_controller.kernels import StateFeedbackDesign, feedback_gains
 from verification.modal_sim import RiemannPlant
 from fmu_controller.observer import ModalObserver, kernel_grid
@@ -125,13 +126,21 @@ def sampled_closed_loop(of: OutputFeedback, plant: RiemannPlant, dt: float) -> n
 
 
 def sampled_abscissa(case: SpectrumCase, dt: float, params: PlateParameters | None = None,
-                     cache_dir=None) -> float:
-    """Slowest decay rate [1/s] of the sampled loop: ``log max |mu| / dt`` of :func:`sampled_closed_loop`."""
+                     cache_dir=None, x1_extrapolation: float | None = None) -> tuple[float, float]:
+    """Slowest decay rate [1/s] of the sampled loop and that eigenvalue's frequency [rad/s].
+
+    ``(log|mu| / dt, |arg mu| / dt)`` of the largest-modulus eigenvalue of
+    :func:`sampled_closed_loop`. ``x1_extrapolation`` is the controller's (its default,
+    :class:`fmu_controller.controller.ControllerSettings`, for the collocated design when None;
+    the paper's design has none).
+    """
     params = PlateParameters() if params is None else params
     of = output_feedback(params, case, cache_dir)
+    if case.mode == "collocated":
+        c = ControllerSettings().x1_extrapolation if x1_extrapolation is None else x1_extrapolation
+        of = OutputFeedback(of.observer, of.Kz, of.Ky, of.Kx, x1_extrapolation=c)
     plant = RiemannPlant(RiemannModel(params, case.n), nx=case.plant_nx, input="physical")
-    mu = np.linalg.eigvals(sampled_closed_loop(of, plant, dt))
-    return float(np.log(np.abs(mu).max()) / dt)
+    return worst_eigenvalue(np.linalg.eigvals(sampled_closed_loop(of, plant, dt)), dt)
 
 
 # ---------------------------------------------------------------------------------------------

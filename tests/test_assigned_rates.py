@@ -1,0 +1,35 @@
+"""The cap map's numbers in the controller and the warning it logs (fmu_controller/assigned_rates.py)."""
+from __future__ import annotations
+
+import pytest
+
+from fmu_controller.assigned_rates import ASSIGNED_DELTA_CAP, assigned_cap, rate_warning
+from fmu_controller.controller import ControllerSettings
+
+
+def test_caps_are_the_measured_ones_and_grow_with_the_grid():
+    # docs/robustness_remedies.md section 6: worst of n = 0..3 on plants 2x and 4x, sampled at 1 ms
+    assert ASSIGNED_DELTA_CAP[50] == 1.5
+    caps = [ASSIGNED_DELTA_CAP[k] for k in sorted(ASSIGNED_DELTA_CAP)]
+    assert caps == sorted(caps)
+
+
+@pytest.mark.parametrize("nx, cap", [(50, 1.5), (75, 1.5), (49, None)])
+def test_cap_of_an_unmeasured_grid_is_the_coarser_measured_one(nx, cap):
+    assert assigned_cap(nx) == cap
+
+
+def test_the_default_delta_is_warned_about_with_what_the_user_gets():
+    s = ControllerSettings()
+    msg = rate_warning(s.delta, s.observer_nx, s.collocated)
+    assert msg is not None and "delta = 5 exceeds" in msg and "about 1.5" in msg and "energy rate near 3" in msg
+
+
+@pytest.mark.parametrize("delta, nx, collocated", [((1.0,) * 3, 50, True), ((1.5, 1.5, 1.5), 50, True),
+                                                   ((5.0,) * 3, 50, False)])
+def test_no_warning_within_the_cap_or_for_the_papers_design(delta, nx, collocated):
+    assert rate_warning(delta, nx, collocated) is None
+
+
+def test_an_unmeasured_grid_says_so():
+    assert "was not measured" in rate_warning((5.0,) * 3, 20, True)
