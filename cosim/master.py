@@ -50,6 +50,7 @@ import math
 import shutil
 import sys
 import time as _time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -63,6 +64,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from .results import CosimResult, collapse_names
 
 __all__ = [
+    "FmuWarning",
     "TO_CONTROLLER",
     "TO_PLANT",
     "ExchangeHook",
@@ -93,6 +95,10 @@ _ORDERINGS = tuple(_ORDER)
 
 
 # =========================================================================== errors
+class FmuWarning(UserWarning):
+    """A warning an FMU logged during initialization (fmi2Warning), passed on by the master."""
+
+
 class CosimError(RuntimeError):
     """A co-simulation failed: bad setup, or an FMI call that did not succeed.
 
@@ -686,7 +692,22 @@ class CoSimulation:
         self._rows = 0
         self._store(0)
         self._init_time = _time.perf_counter() - t0
+        self._report_init_warnings()
         return self
+
+    def _report_init_warnings(self) -> None:
+        """Pass the FMUs' initialization warnings on (:class:`FmuWarning`) and keep them for ``info``.
+
+        The controller, for one, warns when the requested delta exceeds what its design assigns
+        (``fmu_controller/assigned_rates.py``); a user of the master should see that.
+        """
+        self._init_warnings = {f.label: [m for m in f.log if m.startswith("[WARNING]")] for f in self._fmus}
+        for label, messages in self._init_warnings.items():
+            for m in messages:
+                text = m.removeprefix("[WARNING]").strip()
+                if text.startswith("logStatus"):  # pythonfmu's default category
+                    text = text.split(": ", 1)[-1]
+                warnings.warn(f"{label} FMU: {text}", FmuWarning, stacklevel=3)
 
     def close(self) -> None:
         """Terminate and free both instances (safe to call twice)."""
@@ -835,6 +856,7 @@ class CoSimulation:
             "start": self.start, "stop": self.stop, "step": self.step_size,
             "record_every": self.record_every, "ordering": self.ordering,
             "steps_done": steps,
+            "init_warnings": {lab: list(m) for lab, m in getattr(self, "_init_warnings", {}).items()},
             "start_values": {lab: dict(vals) for lab, vals in self._start_named.items()},
             "wall_time_s": self._wall, "init_time_s": self._init_time,
             "real_time_factor": (steps * self.step_size / self._wall) if self._wall > 0 else None,

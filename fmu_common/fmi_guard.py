@@ -280,6 +280,15 @@ def guarded(host_errors: tuple[type[BaseException], ...] = ()) -> Callable[[type
             _keep_module_dict(cls)
 
         cls.__init__ = __init__
+        log = cls.log
+
+        @functools.wraps(log)
+        def log_escaped(self, msg: str, *args: Any, **kwargs: Any) -> None:
+            # an FMI 2.0 logger message is a printf format (FMI 2.0.x, section 2.1.5): a "%" of
+            # the text must reach the host as "%%", or "10 % on" prints as "10 1n"
+            log(self, str(msg).replace("%", "%%"), *args, **kwargs)
+
+        cls.log = log_escaped
         none = lambda *a: None  # noqa: E731
         table = {
             "setup_experiment": ("fmi2SetupExperiment", lambda s, t, *a: (_require(s, "fmi2SetupExperiment", INSTANTIATED),

@@ -13,14 +13,15 @@ from __future__ import annotations
 __all__ = ["ASSIGNED_DELTA_CAP", "assigned_cap", "rate_warning"]
 
 #: Largest delta assigned to 10 % by the collocated design, by observer cells (measured, above).
-ASSIGNED_DELTA_CAP: dict[int, float] = {50: 1.5}
+ASSIGNED_DELTA_CAP: dict[int, float] = {50: 1.5, 100: 1.5}
 
 
 def assigned_cap(observer_nx: int) -> float | None:
     """The cap for ``observer_nx`` cells: that of the largest measured grid not finer (None below 50).
 
-    A finer observer assigns at least as much (the cap grows with the grid,
-    ``docs/robustness_remedies.md``), so the measured coarser grid's cap is a safe statement.
+    A finer observer assigns at least as much (measured: 1.5 at 50 and at 100 cells in the loop
+    sampled at 1 ms, 1.5 and 2 in the continuous one, ``docs/robustness_remedies.md`` section 6),
+    so the measured coarser grid's cap is a safe statement.
     """
     measured = [nx for nx in ASSIGNED_DELTA_CAP if nx <= observer_nx]
     return ASSIGNED_DELTA_CAP[max(measured)] if measured else None
@@ -41,4 +42,4 @@ def rate_warning(delta: tuple[float, ...], observer_nx: int, collocated: bool) -
             f"docs/robustness_remedies.md section 6). Expect the slowest content to decay at about "
             f"{cap:g} /s in amplitude, an energy rate near {2 * cap:g} rather than {2 * min(delta):g} "
             f"(through both FMUs from the smooth state, delta = 5 gave an energy rate of 3.1; "
-            f"docs/studies/README.md). A finer observer_nx raises the cap slowly")
+            f"docs/studies/README.md). At 1 ms a finer observer_nx does not raise it (1.5 at 100 cells too)")

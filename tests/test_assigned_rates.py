@@ -9,12 +9,12 @@ from fmu_controller.controller import ControllerSettings
 
 def test_caps_are_the_measured_ones_and_grow_with_the_grid():
     # docs/robustness_remedies.md section 6: worst of n = 0..3 on plants 2x and 4x, sampled at 1 ms
-    assert ASSIGNED_DELTA_CAP[50] == 1.5
+    assert ASSIGNED_DELTA_CAP[50] == 1.5 and ASSIGNED_DELTA_CAP[100] == 1.5
     caps = [ASSIGNED_DELTA_CAP[k] for k in sorted(ASSIGNED_DELTA_CAP)]
     assert caps == sorted(caps)
 
 
-@pytest.mark.parametrize("nx, cap", [(50, 1.5), (75, 1.5), (49, None)])
+@pytest.mark.parametrize("nx, cap", [(50, 1.5), (75, 1.5), (200, 1.5), (49, None)])
 def test_cap_of_an_unmeasured_grid_is_the_coarser_measured_one(nx, cap):
     assert assigned_cap(nx) == cap
 

@@ -408,3 +408,23 @@ def test_project_fmus_build_validate_connect_by_name_and_skip_rebuild(project_fm
     capsys.readouterr()
     assert build_fmus.build(out) == fmus
     assert capsys.readouterr().out.count("up to date") == 2
+
+
+def test_fmu_initialization_warnings_reach_the_user(project_fmus):
+    """The controller warns when delta exceeds what its design assigns (fmu_controller/assigned_rates.py);
+    the master passes that on as an FmuWarning and keeps it in ``info``."""
+    from cosim.master import FmuWarning
+
+    cheap = {"N": 1, "kernel_dx": 0.04}
+    with pytest.warns(FmuWarning, match="exceeds what the collocated design assigns"):
+        res = run_cosimulation(project_fmus["ElasticPlate"], project_fmus["PlateController"], stop=0.002,
+                               step=1e-3, record=["plant.energy"], progress=False, controller_start_values=cheap)
+    assert res.info["init_warnings"]["plant"] == [] and len(res.info["init_warnings"]["controller"]) == 1
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FmuWarning)   # within the cap: nothing to say
+        res = run_cosimulation(project_fmus["ElasticPlate"], project_fmus["PlateController"], stop=0.002,
+                               step=1e-3, record=["plant.energy"], progress=False,
+                               controller_start_values={**cheap, "delta1": 1.0, "delta2": 1.0, "delta3": 1.0})
+    assert res.info["init_warnings"]["controller"] == []

@@ -284,5 +284,6 @@ def test_initialization_warns_when_delta_exceeds_the_cap(ctrl, delta, warned):
         assert bool(logged) == warned, fmu.log
         if warned:
             assert logged[0][0] == 1  # fmi2Warning
+            assert "to 10 % only up to about 1.5" in logged[0][1]  # the "%" escaped for printf (fmi_guard)
     finally:
         fmu.free()
