@@ -92,12 +92,11 @@ def test_all_quick_runs_end_to_end(project_fmus, tmp_path, capsys):
         assert (out / name).is_file(), name
     decay = read_csv(out / "decay.csv")
     assert [r["status"] for r in decay] == ["ok"] * len(decay)
-    # Jacobi on the plate's nx = 16 is refused by the plate: a row with the time, not a crash of the study
+    # Jacobi on the plate's nx = 16 converges since the load band (docs/model.md section 7); a refused
+    # step becoming a row is tests/test_sweep.py::test_a_refused_step_becomes_a_row_with_its_time
     rob = {r["variant"]: r for r in read_csv(out / "robustness.csv")}
-    refused = rob["Jacobi, plate nx = 16"]
-    assert refused["status"] in ("diverged", "error") and 0 < refused["refused_at"] < studies.QUICK_STOP, refused
-    assert refused["error"] != ""
-    assert rob["nominal"]["status"] == "ok" and math.isnan(rob["nominal"]["refused_at"])
+    for variant in ("Jacobi, plate nx = 16", "nominal"):
+        assert rob[variant]["status"] == "ok" and math.isnan(rob[variant]["refused_at"]), rob[variant]
     printed = capsys.readouterr().out.splitlines()
     assert printed[0].split()[:2] == ["run", "design"] and len(printed) <= 31
 

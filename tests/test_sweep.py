@@ -90,6 +90,16 @@ def test_a_failing_case_becomes_a_row(fmus):
 
 
 @pytest.mark.slow
+def test_a_refused_step_becomes_a_row_with_its_time(fmus):
+    # every mode driven (load_bandwidth = 1e9), Jacobi, plate nx = 16: the plate refuses a step near
+    # t = 0.8 s (docs/collocated.md section 9.2), which the sweep turns into a row, not a crash
+    case = Case("refused", plant={"nx": 16, "load_bandwidth": 1e9}, stop=1.0,
+                options=CaseOptions(ordering="jacobi"))
+    row = run_case(case, fmus)
+    assert row["status"] == "diverged" and 0.5 < row["refused_at"] < 1.0 and "blew up" in row["error"], row
+
+
+@pytest.mark.slow
 def test_unperturbed_loop_matches_the_master(fmus):
     """run_perturbed with clip limits never reached is the master's Gauss-Seidel loop."""
     base = Case("m", plant=PLANT, controller=CTRL, stop=0.3, options=CaseOptions(**OPTS, modes=1))

@@ -136,7 +136,8 @@ static void *load(void *lib, const char *name)
 #define CHECK(call, what)                                                                   \
     do {                                                                                    \
         fmi2Status st_ = (call);                                                            \
-        if (st_ != fmi2OK) {                                                                \
+        /* fmi2Warning is a successful call with a message (FMI 2.0.x, section 2.1.3) */   \
+        if (st_ != fmi2OK && st_ != fmi2Warning) {                                          \
             fprintf(stderr, "error: %s returned %s (%d)\n", (what), status_name(st_), st_); \
             return 3;                                                                       \
         }                                                                                   \
