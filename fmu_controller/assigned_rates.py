@@ -39,7 +39,9 @@ def rate_warning(delta: tuple[float, ...], observer_nx: int, collocated: bool) -
         return None
     return (f"delta = {top:g} exceeds what the collocated design assigns on {observer_nx} observer cells: "
             f"delta is assigned to 10 % only up to about {cap:g} (the observer grid's cap, "
-            f"docs/robustness_remedies.md section 6). Expect the slowest content to decay at about "
-            f"{cap:g} /s in amplitude, an energy rate near {2 * cap:g} rather than {2 * min(delta):g} "
-            f"(through both FMUs from the smooth state, delta = 5 gave an energy rate of 3.1; "
-            f"docs/studies/README.md). At 1 ms a finer observer_nx does not raise it (1.5 at 100 cells too)")
+            f"docs/robustness_remedies.md section 6). Expect the slowest content to decay no faster than "
+            f"about {cap:g} /s in amplitude, not {min(delta):g}, and a larger delta can be slower (1.1 /s at "
+            f"delta = 5 on a modal plant twice finer than 50 observer cells); through both FMUs from the "
+            f"smooth state delta = 5 gave an energy rate of 3.1 against the designed 10 "
+            f"(docs/studies/README.md). At 1 ms a finer observer_nx does not raise the cap (1.5 at 100 "
+            f"cells too)")

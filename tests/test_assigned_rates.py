@@ -22,7 +22,7 @@ def test_cap_of_an_unmeasured_grid_is_the_coarser_measured_one(nx, cap):
 def test_the_default_delta_is_warned_about_with_what_the_user_gets():
     s = ControllerSettings()
     msg = rate_warning(s.delta, s.observer_nx, s.collocated)
-    assert msg is not None and "delta = 5 exceeds" in msg and "about 1.5" in msg and "energy rate near 3" in msg
+    assert msg is not None and "delta = 5 exceeds" in msg and "about 1.5 /s" in msg and "energy rate of 3.1" in msg
 
 
 @pytest.mark.parametrize("delta, nx, collocated", [((1.0,) * 3, 50, True), ((1.5, 1.5, 1.5), 50, True),
