@@ -378,6 +378,7 @@ class CoSimulation:
         self._opened = False
         self._wall = 0.0
         self._init_time = 0.0
+        self._init_warnings: dict[str, list[str]] = {f.label: [] for f in self._fmus}
 
     # ------------------------------------------------------------------ setup (no FMI calls)
     def _connect(self) -> None:
@@ -856,7 +857,7 @@ class CoSimulation:
             "start": self.start, "stop": self.stop, "step": self.step_size,
             "record_every": self.record_every, "ordering": self.ordering,
             "steps_done": steps,
-            "init_warnings": {lab: list(m) for lab, m in getattr(self, "_init_warnings", {}).items()},
+            "init_warnings": {lab: list(m) for lab, m in self._init_warnings.items()},
             "start_values": {lab: dict(vals) for lab, vals in self._start_named.items()},
             "wall_time_s": self._wall, "init_time_s": self._init_time,
             "real_time_factor": (steps * self.step_size / self._wall) if self._wall > 0 else None,

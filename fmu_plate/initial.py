@@ -40,6 +40,7 @@ __all__ = [
     "ModalInitialValues",
     "ModalProfiles",
     "paper_modal_initial_state",
+    "paper_initial_fields",
     "smooth_initial_fields",
     "InitialStateSpec",
     "PAPER_W_MODES",
@@ -182,6 +183,35 @@ SMOOTH_AMPLITUDE = 0.02
 #: ``docs/plate_initial_state.md``: above it lie the grid's spurious (outlier)
 #: branches, whose frequencies are off by 30 % or more.
 IC_FILTER_CUTOFF = 0.9
+
+
+def paper_initial_fields(
+    params: PlateParameters, x: np.ndarray, y: np.ndarray, scale: float = 1.0,
+    values: ModalInitialValues | None = None,
+) -> dict[str, np.ndarray]:
+    """The paper's initial state on a tensor grid: ``sum_n w_n(x) sin(n pi y/L)`` and so on.
+
+    w and alpha (and their rates) on the modes :data:`PAPER_W_MODES` times sines, beta on
+    :data:`PAPER_BETA_MODES` times cosines, each mode's profiles from
+    :func:`paper_modal_initial_state`; the sines are exactly zero on y = 0, L. Returns arrays
+    of shape ``(len(x), len(y))`` for ``w, alpha, beta, w_t, alpha_t, beta_t``.
+    """
+    x, y, L = np.asarray(x, dtype=float), np.asarray(y, dtype=float), params.L
+    out = {k: np.zeros((x.size, y.size)) for k in ("w", "alpha", "beta", "w_t", "alpha_t", "beta_t")}
+    for n in sorted(set(PAPER_W_MODES) | set(PAPER_BETA_MODES)):
+        pr = paper_modal_initial_state(params, n, x, values, scale)
+        if n in PAPER_W_MODES:
+            s = np.sin(n * np.pi * y / L)
+            s[[0, -1]] = 0.0  # exact zeros on the Dirichlet edges
+            out["w"] += np.outer(pr.w, s)
+            out["w_t"] += np.outer(pr.w_t, s)
+            out["alpha"] += np.outer(pr.alpha, s)
+            out["alpha_t"] += np.outer(pr.alpha_t, s)
+        if n in PAPER_BETA_MODES:
+            c = np.cos(n * np.pi * y / L)
+            out["beta"] += np.outer(pr.beta, c)
+            out["beta_t"] += np.outer(pr.beta_t, c)
+    return out
 
 
 def smooth_initial_fields(

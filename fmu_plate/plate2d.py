@@ -67,14 +67,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from .load_band import LOAD_BANDWIDTH, check_load_bandwidth, driven_modes
-from .initial import (
-    PAPER_BETA_MODES,
-    PAPER_W_MODES,
-    InitialStateSpec,
-    ModalInitialValues,
-    paper_modal_initial_state,
-    smooth_initial_fields,
-)
+from .initial import InitialStateSpec, ModalInitialValues, paper_initial_fields, smooth_initial_fields
 from fmu_common.blas import blas_single, single_threaded_blas
 from fmu_common.host_steps import same_step, substeps
 from fmu_common.parameters import ParameterError, PlateParameters, check_int, check_nonnegative
@@ -1024,22 +1017,7 @@ class PlateModel:
 
     def paper_initial_fields(self, ic_scale: float = 1.0, values: ModalInitialValues | None = None) -> dict[str, np.ndarray]:
         """Nodal fields of the paper's initial state (see :meth:`initial_state`)."""
-        x, y, L = self.x_nodes, self.y_nodes, self.params.L
-        out = {k: np.zeros((x.size, y.size)) for k in ("w", "alpha", "beta", "w_t", "alpha_t", "beta_t")}
-        for n in sorted(set(PAPER_W_MODES) | set(PAPER_BETA_MODES)):
-            pr = paper_modal_initial_state(self.params, n, x, values, ic_scale)
-            if n in PAPER_W_MODES:
-                s = np.sin(n * np.pi * y / L)
-                s[[0, -1]] = 0.0  # exact zeros on the Dirichlet edges
-                out["w"] += np.outer(pr.w, s)
-                out["w_t"] += np.outer(pr.w_t, s)
-                out["alpha"] += np.outer(pr.alpha, s)
-                out["alpha_t"] += np.outer(pr.alpha_t, s)
-            if n in PAPER_BETA_MODES:
-                c = np.cos(n * np.pi * y / L)
-                out["beta"] += np.outer(pr.beta, c)
-                out["beta_t"] += np.outer(pr.beta_t, c)
-        return out
+        return paper_initial_fields(self.params, self.x_nodes, self.y_nodes, ic_scale, values)
 
     def smooth_initial_fields(self, ic_scale: float = 1.0) -> dict[str, np.ndarray]:
         """Nodal fields of the smooth, compatible initial state (:func:`fmu_plate.initial.smooth_initial_fields`)."""

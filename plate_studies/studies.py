@@ -70,8 +70,8 @@ OBS_NX = 50
 L_GAIN = 20.0
 #: stop time of every run through the FMUs [s]
 STOP = 10.0
-#: the quick set's run length: it checks the whole path (every table, figure and manifest, a refused
-#: run at about 0.8 s), not the published numbers, whose fit windows lie beyond it
+#: the quick set's run length: it checks the whole path (every table, figure and manifest), not the
+#: published numbers, whose fit windows lie beyond it
 QUICK_STOP = 2.0
 #: energy fit window: after the target's transport part (3.5 sqrt(eps)), before the grid-scale floor
 FIT = (3.5 * math.sqrt(PAPER.eps), FIT_END)

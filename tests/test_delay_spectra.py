@@ -106,7 +106,7 @@ def test_driven_modes_outside_the_band_keep_their_open_loop_step(banded):
     # modes inside it exactly as without the band (1e-9 of the largest gain: the eigenbasis solve)
     plant = banded[1]
     full = FEMEdgePlant(PlateParameters(), 1, EdgePlantSpec(12, load_bandwidth=math.inf))
-    P = plant.driven_projector()
+    P = plant.driven_projector
     np.testing.assert_allclose(P @ P, P, rtol=0, atol=1e-9)
     _, gam = plant.propagator(DT)
     _, gam_full = full.propagator(DT)

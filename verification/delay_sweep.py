@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from fmu_common.parameters import PlateParameters
+from fmu_controller.controller import ControllerSettings
 from fmu_controller.output_feedback import OutputFeedback
 from fmu_plate.load_band import LOAD_BANDWIDTH
 from verification.x1_rolloff import rolloff_step
@@ -75,7 +76,7 @@ def delay_spectrum(case: DelayCase, params: PlateParameters | None = None) -> np
     params = PlateParameters() if params is None else params
     of = output_feedback(params, SpectrumCase("collocated", case.n, case.delta, case.observer_nx,
                                               case.observer_nx, case.l))
-    of = OutputFeedback(of.observer, of.Kz, of.Ky, of.Kx, x1_extrapolation=0.5)
+    of = OutputFeedback(of.observer, of.Kz, of.Ky, of.Kx, x1_extrapolation=ControllerSettings().x1_extrapolation)
     of.observer.discretize(case.dt, of.observer.hold)
     of._build_step()
     plant = FEMEdgePlant(params, case.n, EdgePlantSpec(case.nel, time=case.time, load_bandwidth=case.load_bandwidth))
@@ -117,7 +118,7 @@ def plate_run(nx: int, ordering: str, wc: float, delta: float, stop: float, smoo
     filtered paper state (``ic_filter``) or the smooth one; ``E(t)/E(0)`` every 0.5 s, or the
     time of the refused step.
     """
-    from fmu_controller.controller import ControllerSettings, PlateControllerCore
+    from fmu_controller.controller import PlateControllerCore
     from fmu_plate.initial import IC_FILTER_CUTOFF
     from fmu_plate.plate2d import PlateBlowUpError, PlateGrid, PlateModel
     from plate_studies.inprocess import exchange_step

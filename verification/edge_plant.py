@@ -27,13 +27,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.linalg as sla
 
 from fmu_common.parameters import PlateParameters
 from fmu_controller.riemann import RiemannModel
-from fmu_plate.load_band import LOAD_BANDWIDTH
+from fmu_plate.load_band import LOAD_BANDWIDTH, check_load_bandwidth, driven_modes
 from verification.timoshenko import TimoshenkoFEM
 
 __all__ = ["EdgePlantSpec", "FEMEdgePlant", "PLANT_TIME_SCHEMES"]
@@ -72,8 +73,7 @@ class EdgePlantSpec:
                 raise ValueError(f"{name} = {v!r} must be an integer >= {low}")
         if self.time not in PLANT_TIME_SCHEMES:
             raise ValueError(f"time = {self.time!r} must be one of {PLANT_TIME_SCHEMES}")
-        if not float(self.load_bandwidth) > 0.0:
-            raise ValueError(f"load_bandwidth = {self.load_bandwidth!r} must be > 0 (inf: every mode)")
+        object.__setattr__(self, "load_bandwidth", check_load_bandwidth(self.load_bandwidth))
 
 
 class FEMEdgePlant:
@@ -128,8 +128,9 @@ class FEMEdgePlant:
             I = np.eye(self.n_state)
             lu = sla.lu_factor(I - 0.5 * dt * A)
             Phi, Gam = sla.lu_solve(lu, I + 0.5 * dt * A), sla.lu_solve(lu, dt * B)
-        return Phi, self.driven_projector() @ Gam
+        return Phi, self.driven_projector @ Gam
 
+    @cached_property
     def driven_projector(self) -> np.ndarray:
         """The spectral projector onto the eigenmodes the loads drive (identity for ``inf``).
 
@@ -139,7 +140,7 @@ class FEMEdgePlant:
         if math.isinf(self.spec.load_bandwidth):
             return np.eye(self.n_state)
         lam, V = sla.eig(self.fem.A)
-        keep = np.abs(lam.imag) <= self.spec.load_bandwidth
+        keep = driven_modes(lam, self.spec.load_bandwidth)
         W = sla.solve(V, np.eye(self.n_state))
         return (V[:, keep] @ W[keep]).real
 

@@ -28,7 +28,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from fmu_common.parameters import PlateParameters, check_int
-from fmu_plate.initial import PAPER_BETA_MODES, PAPER_W_MODES, paper_modal_initial_state, smooth_initial_fields
+from fmu_plate.initial import paper_initial_fields, smooth_initial_fields
 
 __all__ = ["Q1Plate"]
 
@@ -118,29 +118,18 @@ class Q1Plate:
         return M, C, K
 
     def paper_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Nodal ``(q, v)`` of the paper's raw modal state (the same formula as the plate FMU's)."""
-        fields = {f: np.zeros((self.nx + 1, self.ny + 1)) for f in ("w", "alpha", "beta", "w_t", "alpha_t", "beta_t")}
-        L = self.params.L
-        for n in sorted(set(PAPER_W_MODES) | set(PAPER_BETA_MODES)):
-            pr = paper_modal_initial_state(self.params, n, self.x)
-            if n in PAPER_W_MODES:
-                s = np.sin(n * np.pi * self.y / L)
-                s[[0, -1]] = 0.0
-                for f in ("w", "w_t", "alpha", "alpha_t"):
-                    fields[f] += np.outer(getattr(pr, f), s)
-            if n in PAPER_BETA_MODES:
-                c = np.cos(n * np.pi * self.y / L)
-                for f in ("beta", "beta_t"):
-                    fields[f] += np.outer(getattr(pr, f), c)
-        q = np.concatenate([fields[f].ravel() for f in ("w", "alpha", "beta")])
-        v = np.concatenate([fields[f].ravel() for f in ("w_t", "alpha_t", "beta_t")])
-        return q, v
+        """Nodal ``(q, v)`` of the paper's raw modal state (:func:`fmu_plate.initial.paper_initial_fields`)."""
+        return self._nodal(paper_initial_fields(self.params, self.x, self.y))
 
     def smooth_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Nodal ``(q, v)`` of the smooth, compatible state (:func:`fmu_plate.initial.smooth_initial_fields`)."""
-        f = smooth_initial_fields(self.x, self.y, self.params.L)
-        q = np.concatenate([f[k].ravel() for k in ("w", "alpha", "beta")])
-        v = np.concatenate([f[k].ravel() for k in ("w_t", "alpha_t", "beta_t")])
+        return self._nodal(smooth_initial_fields(self.x, self.y, self.params.L))
+
+    @staticmethod
+    def _nodal(fields: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Fields on the grid to the nodal vectors ``q = [w; alpha; beta]``, ``v`` of their rates."""
+        q = np.concatenate([fields[f].ravel() for f in ("w", "alpha", "beta")])
+        v = np.concatenate([fields[f].ravel() for f in ("w_t", "alpha_t", "beta_t")])
         return q, v
 
     def run(self, q0: np.ndarray, v0: np.ndarray, dt: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
