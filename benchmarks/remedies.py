@@ -17,6 +17,20 @@ Sections (``--section``, repeatable; default all):
     before / after tables of (a) a kept fraction ``rho`` of the reflection at x = 1,
     (b) a first-order low-pass filter on the loads (all of them, or only the part
     computed from the observer state), (c) other observer discretizations.
+``parts``
+    matched grids, where the loop separates: the observer error's own abscissa and the
+    law's on the discrete plant, against delta and the grid.
+``band_limit``
+    the law's integrals read a spatially low-passed estimate (candidate (d) of the cap).
+``grid_lq``
+    a law and an observer designed on the observer's grid model (shifted Riccati), on
+    finer plants.
+``hold_order``
+    the loop sampled at 1 ms with the edge terms held, or extrapolated through 2 and 3
+    samples (``x1_extrapolation_order``), beside the continuous loop.
+``plate_orders``
+    the closed loop through both FMUs (10 s at 1 ms, N = 3, l = 20) with extrapolation
+    orders 2 and 3: energy rate and E(10)/E(0).
 
 Run ``python benchmarks/remedies.py [--json] [--section cap ...]``.
 """
@@ -360,7 +374,137 @@ def section_remedies() -> dict:
     return {"table": table, "rho_scan": rho_scan, "wc_scan": wc_scan}
 
 
-SECTIONS = {"cap": section_cap, "mechanism": section_mechanism, "remedies": section_remedies}
+def section_parts() -> dict:
+    """Matched grids: the loop's spectrum is the observer error's and the law's on the grid plant.
+
+    On a plant of the observer's grid and scheme the error ``e = s_plant - s_observer``
+    obeys ``e' = A e`` (:meth:`ModalObserver.spectrum`), so the closed loop's abscissa is
+    the larger of the error's and of the state feedback's on the grid plant.
+    """
+    rows = []
+    for nx in (50, 100, 200):
+        obs = observer(1, nx, 20.0, 5).spectrum()[0]
+        for d in (2.0, 5.0):
+            a, w = abscissa(loop(Case(delta=d, obs_nx=nx, plant_nx=nx)))
+            rows.append({"nx": nx, "delta": d, "loop": round(a, 4), "loop_omega": round(w, 2),
+                         "observer_error": round(float(obs.real), 4), "error_omega": round(float(abs(obs.imag)), 2)})
+    return {"rows": rows}
+
+
+def low_pass(nodes: int, cells: float) -> np.ndarray:
+    """Cosine-series low-pass on ``nodes`` grid values: waves of fewer than ``cells`` cells
+    per wavelength removed, a raised-cosine ramp up to ``1.5 cells``."""
+    import scipy.fft as sf
+
+    k = np.arange(nodes)
+    span = np.where(k > 0, 2.0 * (nodes - 1) / np.maximum(k, 1), np.inf)   # cells per wavelength
+    g = 0.5 - 0.5 * np.cos(np.pi * np.clip((span - cells) / (0.5 * cells), 0.0, 1.0))
+    return sf.idct(g[:, None] * sf.dct(np.eye(nodes), type=1, axis=0), type=1, axis=0)
+
+
+def band_limited_feedback(case: Case, cells: float) -> OutputFeedback:
+    """The law of ``case`` with its integrals on the low-passed estimate (:func:`low_pass`)."""
+    of = feedback(case)
+    F = low_pass(of.observer.N, cells)
+    Kz, Ky = (np.einsum("icj,jk->ick", K, F) for K in (of.Kz, of.Ky))
+    return OutputFeedback(of.observer, Kz, Ky, of.Kx)
+
+
+def section_band_limit() -> dict:
+    """Abscissa with the law's integrals band-limited to ``cells`` cells per wavelength or more."""
+    rows = []
+    for cells in (0.0, 8.0, 16.0, 24.0, 50.0):
+        for d in (2.0, 5.0):
+            c = Case(delta=d, plant_nx=100)
+            of = band_limited_feedback(c, cells) if cells else feedback(c)
+            a, w = abscissa(closed_loop(of, plant(c.n, c.plant_nx)))
+            rows.append({"cells": cells, "delta": d, "abscissa": round(a, 4), "omega": round(w, 2)})
+    return {"rows": rows}
+
+
+def grid_lq_loop(delta: float, r: float, plant_nx: int, obs_nx: int = 50, n: int = 1) -> np.ndarray:
+    """Plant of ``plant_nx`` cells with a law and observer designed on the ``obs_nx``-cell plant.
+
+    Both by the Riccati equation shifted by ``delta`` (all eigenvalues of the design model's
+    loop left of ``-delta``; Anderson and Moore's prescribed degree of stability), state
+    weight ``I / obs_nx``, input and measurement weights ``r I``; the controller reads the
+    collocated measurements.
+    """
+    import scipy.linalg as sla
+
+    ref = feedback(Case(n=n, obs_nx=obs_nx))          # only for the collocated measurement layout
+    d = plant(n, obs_nx)
+    C, D = plant_measurement(ref, d)
+    ns = d.n_state
+    As = d.A + delta * np.eye(ns)
+    Q = np.eye(ns) / obs_nx
+    K = d.B.T @ sla.solve_continuous_are(As, d.B, Q, r * np.eye(3)) / r
+    L = sla.solve_continuous_are(As.T, C.T, Q, r * np.eye(C.shape[0])) @ C.T / r
+    p = plant(n, plant_nx)
+    Cp, Dp = plant_measurement(ref, p)
+    npl = p.n_state
+    M = np.zeros((npl + ns, npl + ns))
+    M[:npl, :npl], M[:npl, npl:] = p.A, -p.B @ K
+    M[npl:, :npl] = L @ Cp
+    M[npl:, npl:] = d.A - L @ C - (d.B - L @ D) @ K - L @ Dp @ K
+    return M
+
+
+def section_grid_lq() -> dict:
+    """The grid-model design on the matched plant and on plants 2x and 4x finer (n = 1, 50 cells)."""
+    rows = []
+    for d in (2.0, 5.0):
+        for r in (1e-2, 1.0):
+            for p in (50, 100, 200):
+                a, w = abscissa(grid_lq_loop(d, r, p))
+                rows.append({"delta": d, "r": r, "plant_nx": p, "abscissa": round(a, 4), "omega": round(w, 2)})
+    return {"rows": rows}
+
+
+def section_hold_order() -> dict:
+    """Sampled at 1 ms, Gauss-Seidel, n = 1: the held edge terms (``x1_extrapolation = 0``) and
+    the extrapolations of order 2 and 3 at ``x1_extrapolation = 0.5``, with the continuous loop."""
+    from verification.spectra import SpectrumCase, closed_loop_abscissa, sampled_abscissa
+
+    rows = []
+    for onx, pnx in ((100, 100), (100, 200), (50, 50)):
+        for d in (2.0, 5.0):
+            sc = SpectrumCase("collocated", 1, d, onx, pnx)
+            row = {"observer_nx": onx, "plant_nx": pnx, "delta": d,
+                   "continuous": round(closed_loop_abscissa(sc)[0], 4),
+                   "held": round(sampled_abscissa(sc, 1e-3, x1_extrapolation=0.0, x1_extrapolation_order=2)[0], 4)}
+            for order in (2, 3):
+                row[f"order{order}"] = round(sampled_abscissa(sc, 1e-3, x1_extrapolation=0.5,
+                                                              x1_extrapolation_order=order)[0], 4)
+            rows.append(row)
+    return {"rows": rows}
+
+
+def section_plate_orders() -> dict:
+    """Both FMUs, orders 2 and 3 of the edge extrapolation, on the plate at its defaults."""
+    from fmu_build import build
+    from plate_studies.sweep import Case, CaseOptions, FmuBundle, local_client, run_sweep
+
+    runs = [(1.0, 50, True), (5.0, 50, True), (5.0, 50, False), (2.0, 100, True), (5.0, 100, True)]
+    cases = []
+    for order in (2, 3):
+        for d, onx, smooth in runs:
+            ctrl = {"observer_nx": onx, "x1_extrapolation_order": order,
+                    **{f"delta{i}": d for i in (1, 2, 3)}, **{f"l{i}": 20.0 for i in (1, 2, 3)}}
+            labels = {"order": order, "delta": d, "observer_nx": onx, "ic": "smooth" if smooth else "filtered"}
+            cases.append(Case(f"o{order}-d{d:g}-n{onx}-{labels['ic']}", controller=ctrl, labels=labels,
+                              plant={"ic_smooth": smooth, "ic_filter": not smooth},
+                              options=CaseOptions(fit_start=3.5 * 3 ** 0.5)))
+    bundle = FmuBundle.from_paths(build(Path(__file__).resolve().parents[1] / "dist", quiet=True))
+    with local_client(2) as client:
+        rows = run_sweep(cases, bundle, client=client, title="plate_orders")
+    keys = ("order", "delta", "observer_nx", "ic", "decay_rate", "energy_ratio", "status")
+    return {"rows": [{k: r.get(k) for k in keys} for r in rows]}
+
+
+SECTIONS = {"cap": section_cap, "mechanism": section_mechanism, "remedies": section_remedies,
+            "parts": section_parts, "band_limit": section_band_limit, "grid_lq": section_grid_lq,
+            "hold_order": section_hold_order, "plate_orders": section_plate_orders}
 
 
 def _print(name: str, res: dict) -> None:

@@ -19,7 +19,8 @@ Two sweeps, both on dask (``plate_studies.sweep``: a local cluster of ``--worker
 * ``--cap`` instead: the cap map (:mod:`verification.cap_map`), the largest delta each
   realization assigns to 10 %, for n = 0..3, plants 1, 2 and 4 times finer than the observer,
   the continuous loop and the loop sampled at 1 ms (Gauss-Seidel, the controller's
-  ``x1_extrapolation``), with the capping eigenvalue's frequency and mechanism.
+  ``x1_extrapolation``, the edge terms extrapolated through 2 and through 3 samples), with the
+  capping eigenvalue's frequency and mechanism.
 
 Usage::
 
@@ -106,22 +107,25 @@ def plate_row(row: dict) -> dict:
     return out
 
 
-def cap_cases(observer_nx: tuple[int, ...], quick: bool = False) -> list[CapCase]:
-    """The cap map's rows, largest problems first."""
+def cap_cases(observer_nx: tuple[int, ...], quick: bool = False, orders: tuple[int, ...] = (2, 3)) -> list[CapCase]:
+    """The cap map's rows, largest problems first: the continuous loop, and the sampled one with
+    each extrapolation order of the edge terms."""
     ns, factors = ((1,), (2,)) if quick else ((0, 1, 2, 3), (1, 2, 4))
-    cases = [CapCase(n, onx, f, loop) for n, onx, f, loop in
-             itertools.product(ns, observer_nx, factors, ("continuous", "sampled"))]
+    loops = [("continuous", None)] + [("sampled", o) for o in orders]
+    cases = [CapCase(n, onx, f, loop, x1_extrapolation_order=o) for n, onx, f, (loop, o) in
+             itertools.product(ns, observer_nx, factors, loops)]
     return sorted(cases, key=lambda c: -(c.factor + 1) * c.observer_nx)
 
 
 def print_cap(rows: list[dict]) -> None:
     """The cap map as a table."""
-    print(f"{'realization':>18} {'obs':>4} {'n':>2} {'plant':>5} {'loop':>10} {'cap':>4} {'miss':>5} "
+    print(f"{'realization':>18} {'obs':>4} {'n':>2} {'plant':>5} {'loop':>12} {'cap':>4} {'miss':>5} "
           f"{'rate':>7} {'omega':>7} {'cells/wl':>8}  mechanism")
     for r in rows:
         miss = (f"{r['miss_delta']:>5g} {r['miss_rate']:>7.3f} {r['miss_frequency']:>7.1f} "
                 f"{r['cells_per_wavelength']:>8.1f}  {r['mechanism']}") if "miss_delta" in r else "    -  (every delta tried)"
-        print(f"{r['realization']:>18} {r['observer_nx']:>4} {r['n']:>2} {r['factor']:>4}x {r['loop']:>10} "
+        loop = r["loop"] + (f" o{r['x1_extrapolation_order']}" if r["loop"] == "sampled" else "")
+        print(f"{r['realization']:>18} {r['observer_nx']:>4} {r['n']:>2} {r['factor']:>4}x {loop:>12} "
               f"{r['cap']:>4g} {miss}")
 
 
@@ -139,9 +143,10 @@ def main(argv=None) -> int:
         cases = cap_cases(tuple(a.observer_nx), a.quick)
         with local_client(a.workers, a.scheduler) as client:
             rows = map_parallel(cap_row, cases, client=client, title="cap",
-                                names=[f"{c.n}-{c.observer_nx}-{c.factor}-{c.loop}" for c in cases])
+                                names=[f"{c.n}-{c.observer_nx}-{c.factor}-{c.loop}-{c.x1_extrapolation_order}"
+                                       for c in cases])
         rows = sorted(rows, key=lambda r: (r.get("observer_nx", 0), r.get("n", 0), r.get("factor", 0),
-                                           r.get("loop", "")))
+                                           r.get("loop", ""), r.get("x1_extrapolation_order") or 0))
         if a.json:
             print(json.dumps({"cap": rows}, indent=1))
         else:

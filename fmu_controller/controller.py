@@ -40,6 +40,7 @@ from fmu_common.contract import ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS
 from .kernels import StateFeedbackDesign, feedback_gains
 from .observer import MeasurementError, ModalObserver
 from .observer_kernels import ObserverDesign
+from .edge_extrapolation import check_order
 from .output_feedback import OutputFeedback
 from .projection import StationTransform
 from .realization import make_step
@@ -101,6 +102,15 @@ class ControllerSettings:
         by this fraction of a sample from the last two samples (0.5: to the middle
         of the hold interval, ``docs/collocated.md`` section 5; 0: held). In [0, 1];
         the paper's design ignores it.
+    x1_extrapolation_order : {1, 2, 3}
+        Collocated design: samples in the polynomial those terms are extrapolated with;
+        the law holds its mean over the window of one sample centred ``x1_extrapolation``
+        after the last sample (:mod:`fmu_controller.edge_extrapolation`). 2 is the linear
+        extrapolation, 3 the quadratic one (with ``x1_extrapolation = 0.5`` the third-order
+        Adams-Bashforth weights). The default is 2: on the default 50-cell observer the two
+        orders assign the same rates, on the plate and on the cap map; order 3 gains only with
+        100 observer cells and plants finer than the observer (``docs/robustness_remedies.md``,
+        section 7). The paper's design ignores it.
     load_ramp : float
         Collocated design: soft start [s]. The loads are multiplied by
         ``(1 - cos(pi t/T))/2`` for ``t < T`` after the first sample (and the observers
@@ -124,6 +134,7 @@ class ControllerSettings:
     kernel_dx: float = 0.01
     collocated: bool = True
     x1_extrapolation: float = 0.5
+    x1_extrapolation_order: int = 2
     load_ramp: float = 0.5
     step_realization: str = "schur"
 
@@ -157,6 +168,7 @@ class ControllerSettings:
         if isinstance(c, bool) or not (isinstance(c, numbers.Real) and 0.0 <= c <= 1.0):
             raise ParameterError(f"x1_extrapolation = {c!r} must be a number in [0, 1] (a fraction of a sample)")
         object.__setattr__(self, "x1_extrapolation", float(c))
+        object.__setattr__(self, "x1_extrapolation_order", check_order(self.x1_extrapolation_order))
         r = self.load_ramp
         if isinstance(r, bool) or not (isinstance(r, numbers.Real) and 0.0 <= r <= 60.0):
             raise ParameterError(f"load_ramp = {r!r} must be a time in [0, 60] s (0: no soft start)")
@@ -196,7 +208,12 @@ class PlateControllerCore:
         for n in range(s.N + 1):
             ob = ModalObserver(p, n, od, nx=s.observer_nx, dt=self.dt, cache_dir=cache_dir)  # kernels: kernel_grid
             law = StateFeedbackLaw(feedback_gains(p, n, sf, dx=s.kernel_dx, cache_dir=cache_dir), ob.x)
-            self.modes.append(OutputFeedback.from_law(ob, law, s.x1_extrapolation if s.collocated else 0.0))
+            # the paper's design holds its estimated edge terms (no extrapolation)
+            hold = (s.x1_extrapolation, s.x1_extrapolation_order) if s.collocated else (0.0, 1)
+            self.modes.append(OutputFeedback.from_law(ob, law, *hold))
+        # the sample before the last enters the held loads from order 3 (OutputFeedback.G2)
+        self._G2 = (np.stack([m.G2 for m in self.modes])
+                    if self.modes[0].G2 is not None and s.control_enabled else None)
         self.x_field = np.linspace(0.0, 1.0, s.field_rows)
         self._ramp_time = s.load_ramp if s.collocated else 0.0
         self._m = self.modes[0].observer.n_meas
@@ -249,6 +266,7 @@ class PlateControllerCore:
         """Observers at zero, no sample seen yet, loads zero."""
         self._step = make_step(self.modes, self.settings.control_enabled, self.settings.step_realization)
         self._U = np.zeros((len(self.modes), 3))
+        self._edge_before = np.zeros((len(self.modes), 4))   # Y(1), alpha(1) of the sample before the last
         self.started = False
         self.steps = 0
         self.loads = np.zeros((3, self.settings.stations))
@@ -261,7 +279,7 @@ class PlateControllerCore:
     def get_state(self) -> dict:
         """A deep copy of everything that evolves (for FMU state save/restore)."""
         return {"started": self.started, "steps": self.steps, "loads": self.loads.copy(),
-                "x": self._step.get_state(), "U": self._U.copy()}
+                "x": self._step.get_state(), "U": self._U.copy(), "edge_before": self._edge_before.copy()}
 
     def set_state(self, state: dict) -> None:
         x = np.array(state["x"], dtype=float)
@@ -270,6 +288,7 @@ class PlateControllerCore:
                                  f"({self._step.state_shape})")
         self._step.set_state(x)
         self._U = np.array(state["U"], dtype=float)
+        self._edge_before = np.array(state["edge_before"], dtype=float)
         self.started = bool(state["started"])
         self.steps = int(state["steps"])
         self.loads = np.array(state["loads"], dtype=float)
@@ -340,6 +359,7 @@ class PlateControllerCore:
         """
         y = self._modal(self._check(meas), np.zeros_like(self._U))
         self._step.set_sample(y)
+        self._edge_before[:] = y[:, 6:10] if self._m == 10 else 0.0   # no older sample: the first
         if self.settings.control_enabled:
             s = self._step.observer_states()
             for k, md in enumerate(self.modes):
@@ -360,7 +380,11 @@ class PlateControllerCore:
         meas = self._check(meas)  # validates before any state changes
         if not self.started:
             self.start(meas)
+        last = self._step.last_sample()[:, 6:10] if self._G2 is not None else None
         U = self._step.step(self._modal(meas, self._U), self._U)
+        if last is not None:
+            U += np.einsum("kij,kj->ki", self._G2, self._edge_before)
+            self._edge_before = last
         g = self.ramp(self.steps + 1)
         if g != 1.0:        # the soft start: the observers see the loads actually applied
             U *= g

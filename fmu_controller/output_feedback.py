@@ -27,6 +27,7 @@ import numpy as np
 
 from fmu_common.parameters import ParameterError
 
+from .edge_extrapolation import hold_weights
 from .observer import ModalObserver
 
 __all__ = ["OutputFeedback"]
@@ -60,15 +61,18 @@ class OutputFeedback:
     """
 
     def __init__(self, observer: ModalObserver, Kz: np.ndarray, Ky: np.ndarray, Kx: np.ndarray,
-                 x1_extrapolation: float = 0.0) -> None:
+                 x1_extrapolation: float = 0.0, x1_extrapolation_order: int = 2) -> None:
         if not isinstance(observer, ModalObserver):
             raise ParameterError(f"observer = {observer!r} must be a ModalObserver")
         c = float(x1_extrapolation)
         if not (math.isfinite(c) and 0.0 <= c <= 1.0):
             raise ParameterError(f"x1_extrapolation = {x1_extrapolation!r} must be in [0, 1]")
-        if c and not observer.collocated:
+        w = hold_weights(x1_extrapolation_order, c)
+        if any(w[1:]) and not observer.collocated:
             raise ParameterError("x1_extrapolation applies to the collocated design only (measured Y(1), alpha(1))")
         self.x1_extrapolation = c
+        self.x1_extrapolation_order = int(x1_extrapolation_order)
+        self.x1_weights = w
         N = observer.N
         Kz, Ky, Kx = (np.asarray(a, dtype=float) for a in (Kz, Ky, Kx))
         for name, K, shape in (("Kz", Kz, (3, 3, N)), ("Ky", Ky, (3, 3, N)), ("Kx", Kx, (3, 3))):
@@ -95,13 +99,23 @@ class OutputFeedback:
         H = np.linalg.inv(np.eye(3) - Mu[:, nm:nm + 3])
         self.Gs = H @ Ms
         self.Gy = H @ Mu[:, :nm]
+        #: ``(3, 4)`` weights of the ``Y(1), alpha(1)`` of the sample before the last in the held
+        #: loads, or None below order 3 (:meth:`step` adds them; the realizations leave them to
+        #: their caller, :class:`fmu_controller.controller.PlateControllerCore`)
+        self.G2 = w[2] * self.Gy[:, 6:10] if len(w) > 2 else None
+        self._edge_before: np.ndarray | None = None
         self._dt_built = None
         self._build_step()
 
     @classmethod
-    def from_law(cls, observer: ModalObserver, law, x1_extrapolation: float = 0.0) -> "OutputFeedback":
+    def from_law(cls, observer: ModalObserver, law, x1_extrapolation: float = 0.0,
+                 x1_extrapolation_order: int = 2) -> "OutputFeedback":
         """From an object with ``Kz``, ``Ky``, ``Kx`` (e.g. a ``StateFeedbackLaw`` on ``observer.x``)."""
-        return cls(observer, law.Kz, law.Ky, law.Kx, x1_extrapolation)
+        return cls(observer, law.Kz, law.Ky, law.Kx, x1_extrapolation, x1_extrapolation_order)
+
+    def with_extrapolation(self, x1_extrapolation: float, x1_extrapolation_order: int = 2) -> "OutputFeedback":
+        """The same observer and weights with another extrapolation of the edge terms."""
+        return OutputFeedback(self.observer, self.Kz, self.Ky, self.Kx, x1_extrapolation, x1_extrapolation_order)
 
     def _build_step(self) -> None:
         ob = self.observer
@@ -114,10 +128,11 @@ class OutputFeedback:
         S[:n] = ob.step_matrix
         S[n:] = self.Gs @ ob.step_matrix
         S[n:, n + nm:n + 2 * nm] += self.Gy
-        if self.x1_extrapolation:     # the law's Y(1), alpha(1): y + c (y - y_prev)
-            G1 = self.x1_extrapolation * self.Gy[:, 6:10]
-            S[n:, n + 6:n + 10] -= G1
-            S[n:, n + nm + 6:n + nm + 10] += G1
+        w = self.x1_weights
+        if any(w[1:]):     # the law's Y(1), alpha(1): w0 y+ + w1 y (+ w2 y_prev through G2)
+            G1 = self.Gy[:, 6:10]
+            S[n:, n + 6:n + 10] += w[1] * G1
+            S[n:, n + nm + 6:n + nm + 10] += (w[0] - 1.0) * G1
         self.step_matrix = np.ascontiguousarray(S)
         self._dt_built = ob.dt
 
@@ -131,6 +146,7 @@ class OutputFeedback:
         """Record the first measurement and return the first control ``(U1, U2, U3)``."""
         ob = self.observer
         ob.initialize(Z0, X, Y1, alpha1)
+        self._edge_before = ob._buf[ob.n_state + 6:ob.n_state + 10].copy()   # no older sample: the first
         U = self.control(Z0, X, None, Y1, alpha1)
         ob._buf[ob.n_state + 2 * ob.n_meas:] = U
         return U
@@ -163,9 +179,14 @@ class OutputFeedback:
             if ob.dt is None:
                 raise RuntimeError("discretize the observer (observer.discretize(dt)) before step()")
             self._build_step()
+        n = ob.n_state
+        last = ob._buf[n + 6:n + 10].copy()          # the last sample's edge terms (collocated)
         ob._load(ob.measurement(Z0, X, Y1, alpha1))   # U in the buffer: applied since the last call
-        U = ob._advance(self.step_matrix)[ob.n_state:]
-        ob._buf[ob.n_state + 2 * ob.n_meas:] = U
+        U = ob._advance(self.step_matrix)[n:]
+        if self.G2 is not None:
+            U = U + self.G2 @ (last if self._edge_before is None else self._edge_before)
+            self._edge_before = last
+        ob._buf[n + 2 * ob.n_meas:] = U
         return U
 
     @property

@@ -83,6 +83,7 @@ class PlateController(Fmi2Slave):
         self.control_enabled = defaults.control_enabled
         self.collocated = defaults.collocated
         self.x1_extrapolation = defaults.x1_extrapolation
+        self.x1_extrapolation_order = defaults.x1_extrapolation_order
         self.load_ramp = defaults.load_ramp
         self.observer_nx = defaults.observer_nx
         self.kernel_dx = defaults.kernel_dx
@@ -121,9 +122,16 @@ class PlateController(Fmi2Slave):
                                        "false: the paper's design, free-edge measurements only [-]", **par))
         self.register_variable(Real("x1_extrapolation", description="collocated design: the law's measured "
                                     "outgoing wave Y(1) and alpha(1) at x = 1 are extrapolated by this fraction of "
-                                    "a communication step from the last two samples, in [0, 1]; 0.5 centres them on "
-                                    "the hold interval (the held load then cancels the reflection on average over "
-                                    "the step), 0 holds the sample; ignored when collocated = false [-]", **par))
+                                    "a communication step from the last samples (x1_extrapolation_order of them), "
+                                    "in [0, 1]; 0.5 centres them on the hold interval (the held load then cancels "
+                                    "the reflection on average over the step), 0 holds the sample; ignored when "
+                                    "collocated = false [-]", **par))
+        self.register_variable(Integer("x1_extrapolation_order", description="collocated design: samples in "
+                                       "the polynomial that extrapolates Y(1) and alpha(1), 1, 2 or 3; the law holds "
+                                       "its mean over one step centred x1_extrapolation after the last sample; 2 is "
+                                       "the linear extrapolation (default), 3 the quadratic one, which assigns more "
+                                       "only with 100 observer cells or more (docs/robustness_remedies.md, section "
+                                       "7); ignored when collocated = false [-]", **par))
         self.register_variable(Real("load_ramp", description="collocated design: soft start; the loads are "
                                     "multiplied by (1 - cos(pi t/T))/2 for the first T = load_ramp seconds after the "
                                     "first sample (a load step excites grid-scale plate modes that no boundary law "
@@ -219,7 +227,7 @@ class PlateController(Fmi2Slave):
             l=(self.l1, self.l2, self.l3), control_enabled=bool(self.control_enabled), stations=NS,
             field_rows=NXF, observer_nx=self.observer_nx, kernel_dx=self.kernel_dx,
             collocated=bool(self.collocated), x1_extrapolation=self.x1_extrapolation,
-            load_ramp=self.load_ramp)
+            x1_extrapolation_order=self.x1_extrapolation_order, load_ramp=self.load_ramp)
 
     def exit_initialization_mode(self) -> None:
         # Invalid parameters are refused with a message that names them (fmi2Error to the host).
@@ -230,7 +238,8 @@ class PlateController(Fmi2Slave):
         except ValueError as exc:
             raise HostError(f"PlateController initialization failed: {exc}") from exc
         # what the realization assigns, from the cap map (fmu_controller/assigned_rates.py)
-        warning = rate_warning(settings.delta, settings.observer_nx, settings.collocated)
+        warning = rate_warning(settings.delta, settings.observer_nx, settings.collocated,
+                               settings.x1_extrapolation_order)
         if warning is not None:
             self.log(warning, Fmi2Status.warning)
         self._settings = {v.name: self._plain(getattr(self, v.name)) for v in self.vars.values()
@@ -270,7 +279,7 @@ class PlateController(Fmi2Slave):
         scalars = {"started": bool(core["started"]), "steps": int(core["steps"]), "fresh": bool(self._fresh_inputs),
                    "time": float(self._time)}
         arrays = {"meas": self._meas.copy(), "loads": self._loads.copy(), "core_loads": core["loads"],
-                  "x": core["x"], "U": core["U"]}
+                  "x": core["x"], "U": core["U"], "edge_before": core["edge_before"]}
         return state_bytes.FmuState("PlateController", dict(self._settings), scalars, arrays)
 
     def _set_fmu_state(self, state: Any) -> None:
@@ -278,12 +287,12 @@ class PlateController(Fmi2Slave):
         if core is None:
             raise HostError("setFMUstate before initialization is not supported")
         shapes = {"meas": self._meas.shape, "loads": self._loads.shape, "core_loads": core.loads.shape,
-                  "x": core.realization.state_shape, "U": core._U.shape}
+                  "x": core.realization.state_shape, "U": core._U.shape, "edge_before": core._edge_before.shape}
         state = state_bytes.check_state(state, "PlateController", self._settings, shapes,
                                         ("started", "steps", "fresh", "time"))
         a, sc = state.arrays, state.scalars
         core.set_state({"started": sc["started"], "steps": sc["steps"], "loads": a["core_loads"],
-                        "x": a["x"], "U": a["U"]})
+                        "x": a["x"], "U": a["U"], "edge_before": a["edge_before"]})
         self._meas = np.array(a["meas"], dtype=float)
         self._loads = np.array(a["loads"], dtype=float)
         self._fresh_inputs = bool(sc["fresh"])

@@ -97,7 +97,8 @@ def test_fast_step_equals_the_per_mode_output_feedback(core):
         ob = ModalObserver(s.params, n, ObserverDesign(s.l, x1_condition=cond), nx=s.observer_nx, dt=1e-3,
                            kernel_nx=kernel_grid(s.observer_nx))
         law = StateFeedbackLaw(feedback_gains(s.params, n, StateFeedbackDesign(s.delta), dx=s.kernel_dx), ob.x)
-        refs.append(OutputFeedback.from_law(ob, law, s.x1_extrapolation if s.collocated else 0.0))
+        hold = (s.x1_extrapolation, s.x1_extrapolation_order) if s.collocated else (0.0, 1)
+        refs.append(OutputFeedback.from_law(ob, law, *hold))
     held = np.zeros((s.N + 1, 3))     # the modal loads the plant held while each sample was taken
     for k, m in enumerate(samples):
         y = core.modal_measurements(m, held)

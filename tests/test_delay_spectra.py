@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from fmu_common.parameters import PlateParameters
+from fmu_controller.controller import ControllerSettings
 from fmu_plate.load_band import LOAD_BANDWIDTH
 from verification.edge_plant import EdgePlantSpec, FEMEdgePlant
 from verification.spectra import (SpectrumCase, controller_step, delayed_sampled_loop, output_feedback,
@@ -114,11 +115,24 @@ def test_driven_modes_outside_the_band_keep_their_open_loop_step(banded):
 
 
 def test_the_band_is_stable_with_two_steps_of_delay_on_the_twice_finer_plant():
-    # docs/collocated.md section 9.7: delta = 5, 25 elements, two steps of delay: +0.0061 /s with
-    # the 300 rad/s band, +27.8 /s (604 rad/s) with 400 rad/s; the bound separates the two
+    # docs/collocated.md section 9.7: delta = 5, 25 elements, two steps of delay, the linear
+    # extrapolation: +0.0061 /s with the 300 rad/s band, +27.8 /s (604 rad/s) with 400 rad/s;
+    # the bound separates the two
     from verification.delay_sweep import DelayCase, delay_growth
 
-    g, _ = delay_growth(DelayCase(n=1, delta=5.0, nel=25, delay=2))
+    g, _ = delay_growth(DelayCase(n=1, delta=5.0, nel=25, delay=2, x1_extrapolation_order=2))
     assert g < 0.0105
-    g400, f400 = delay_growth(DelayCase(n=1, delta=5.0, nel=25, delay=2, load_bandwidth=400.0))
+    g400, f400 = delay_growth(DelayCase(n=1, delta=5.0, nel=25, delay=2, load_bandwidth=400.0,
+                                        x1_extrapolation_order=2))
     assert g400 > 10.0 and f400 > 500.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("delay", [0, 1, 2])
+def test_the_quadratic_extrapolation_keeps_the_band_at_the_open_plates_rate(delay):
+    # docs/robustness_remedies.md section 7: order 3, delta = 5, on the 2x plant with the
+    # 300 rad/s band (measured at most +0.0059 /s)
+    from verification.delay_sweep import DelayCase, delay_growth
+
+    g, _ = delay_growth(DelayCase(n=1, delta=5.0, nel=25, delay=delay, x1_extrapolation_order=3))
+    assert g < 0.0105

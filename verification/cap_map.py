@@ -9,7 +9,9 @@ first miss; the miss's eigenvalue gives the mechanism.
 
 Two loops: ``"continuous"`` (:func:`verification.spectra.closed_loop_abscissa`) and
 ``"sampled"`` at ``dt`` with Gauss-Seidel ordering and the controller's ``x1_extrapolation``
-(:func:`verification.spectra.sampled_abscissa`).
+(:func:`verification.spectra.sampled_abscissa`), with the edge terms extrapolated by a
+polynomial through ``x1_extrapolation_order`` samples (:mod:`fmu_controller.edge_extrapolation`;
+the continuous loop has no hold, and the order does not enter it).
 
 The mechanism is named from the capping eigenvalue's frequency ``omega``: with the slowest
 characteristic speed ``1/sqrt(eps)``, its wavelength spans ``2 pi / (omega sqrt(eps))``
@@ -50,6 +52,8 @@ class CapCase:
         The loop (module docstring).
     realization : str
         The output feedback's realization (only ``"collocated-uniform"`` exists).
+    x1_extrapolation_order : int or None
+        Sampled loop: the law's extrapolation of its edge terms (None: the controller's default).
     dt : float
         Sample time of the sampled loop [s].
     l : float
@@ -63,6 +67,7 @@ class CapCase:
     realization: str = "collocated-uniform"
     dt: float = 1e-3
     l: float = 20.0
+    x1_extrapolation_order: int | None = None
 
     def __post_init__(self) -> None:
         if self.loop not in LOOPS:
@@ -85,7 +90,7 @@ def _rate(case: CapCase, delta: float) -> tuple[float, float]:
     sc = SpectrumCase("collocated", case.n, delta, case.observer_nx, case.factor * case.observer_nx, case.l)
     if case.loop == "continuous":
         return closed_loop_abscissa(sc)
-    return sampled_abscissa(sc, case.dt)
+    return sampled_abscissa(sc, case.dt, x1_extrapolation_order=case.x1_extrapolation_order)
 
 
 def cap_row(case: CapCase) -> dict:

@@ -1,7 +1,8 @@
 """The delay sweep of ``docs/collocated.md`` section 9: sampled loops on the non-dissipative plant.
 
 For each case: the collocated output feedback of one mode (observer ``observer_nx`` cells,
-``x1_extrapolation = 0.5`` as the controller's default), optionally with the roll-off of
+the edge terms extrapolated as the controller's defaults ``x1_extrapolation`` and
+``x1_extrapolation_order`` unless the case names an order), optionally with the roll-off of
 :mod:`verification.x1_rolloff`, closed through :class:`verification.edge_plant.FEMEdgePlant`
 sampled at ``dt`` with ``delay`` communication steps (0: Gauss-Seidel, 1: Jacobi, more: an
 extra delay). The result is the worst eigenvalue of the one-step map: its growth rate
@@ -25,11 +26,11 @@ import numpy as np
 
 from fmu_common.parameters import PlateParameters
 from fmu_controller.controller import ControllerSettings
-from fmu_controller.output_feedback import OutputFeedback
 from fmu_plate.load_band import LOAD_BANDWIDTH
 from verification.x1_rolloff import rolloff_step
 from verification.edge_plant import EdgePlantSpec, FEMEdgePlant
-from verification.spectra import SpectrumCase, delayed_sampled_loop, output_feedback, worst_eigenvalue
+from verification.spectra import (SpectrumCase, controller_step, delayed_sampled_loop, output_feedback,
+                                  worst_eigenvalue)
 
 __all__ = ["DelayCase", "delay_spectrum", "delay_growth", "band_rate", "assigned_bandwidth", "plate_run", "main"]
 
@@ -56,6 +57,9 @@ class DelayCase:
     load_bandwidth : float
         The plant's load band [rad/s] (:mod:`fmu_plate.load_band`; ``inf``: every mode driven,
         the plant of ``docs/collocated.md`` sections 9.2 to 9.6).
+    x1_extrapolation_order : int or None
+        The law's extrapolation of its edge terms (None: the controller's default). The
+        roll-off (``wc`` finite) is defined for order 2 only.
     """
 
     n: int
@@ -69,6 +73,7 @@ class DelayCase:
     dt: float = 1e-3
     time: str = "exact"
     load_bandwidth: float = LOAD_BANDWIDTH
+    x1_extrapolation_order: int | None = None
 
 
 def delay_spectrum(case: DelayCase, params: PlateParameters | None = None) -> np.ndarray:
@@ -76,11 +81,14 @@ def delay_spectrum(case: DelayCase, params: PlateParameters | None = None) -> np
     params = PlateParameters() if params is None else params
     of = output_feedback(params, SpectrumCase("collocated", case.n, case.delta, case.observer_nx,
                                               case.observer_nx, case.l))
-    of = OutputFeedback(of.observer, of.Kz, of.Ky, of.Kx, x1_extrapolation=ControllerSettings().x1_extrapolation)
+    d = ControllerSettings()
+    order = d.x1_extrapolation_order if case.x1_extrapolation_order is None else case.x1_extrapolation_order
+    of = of.with_extrapolation(d.x1_extrapolation, order if case.wc == math.inf else 2)
     of.observer.discretize(case.dt, of.observer.hold)
     of._build_step()
     plant = FEMEdgePlant(params, case.n, EdgePlantSpec(case.nel, time=case.time, load_bandwidth=case.load_bandwidth))
-    T = delayed_sampled_loop(rolloff_step(of, case.wc, case.order), plant, case.dt, case.delay)
+    step = controller_step(of) if case.wc == math.inf else rolloff_step(of, case.wc, case.order)
+    T = delayed_sampled_loop(step, plant, case.dt, case.delay)
     return np.linalg.eigvals(T)
 
 
@@ -125,7 +133,8 @@ def plate_run(nx: int, ordering: str, wc: float, delta: float, stop: float, smoo
 
     if 0.0 < wc < math.inf:
         raise ValueError("plate_run takes wc = 0 or inf (a finite corner needs filter states)")
-    s = ControllerSettings(delta=(delta,) * 3, l=(l,) * 3)
+    # the roll-off is defined on the linear extrapolation (verification.x1_rolloff)
+    s = ControllerSettings(delta=(delta,) * 3, l=(l,) * 3, x1_extrapolation_order=2)
     core = PlateControllerCore(s, dt=1e-3)
     for md in core.modes:
         Ac, Bc, iu = rolloff_step(md, wc)

@@ -91,54 +91,51 @@ def closed_loop_abscissa(case: SpectrumCase, params: PlateParameters | None = No
     return float(ev[k].real), float(abs(ev[k].imag))
 
 
+class _MeasuredPlant:
+    """A physical-input RiemannPlant seen through the observer's measurement rows ``y = Cm s + Dm U``."""
+
+    def __init__(self, of: OutputFeedback, plant: RiemannPlant) -> None:
+        self.plant = plant
+        self.Cm, self.Dm = plant_measurement(of, plant)
+        self.n_state = plant.n_state
+
+    def propagator(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        return self.plant._propagator(dt)
+
+
 def sampled_closed_loop(of: OutputFeedback, plant: RiemannPlant, dt: float) -> np.ndarray:
     """One-step map of the sampled loop, Gauss-Seidel ordering (the master's default).
 
-    State ``[s_plant; s_observer; y_prev; U_held]`` at a sample: the plant steps exactly
-    with ``U`` held (zero-order hold), the controller then reads the new measurement
-    ``y`` and takes its own exact step (:attr:`OutputFeedback.step_matrix`, measurements
-    interpolated linearly between samples), which gives the next held ``U``.
+    State ``[s_plant; xc]`` at a sample, ``xc`` the controller's (:func:`controller_step`):
+    the plant steps exactly with ``U`` held (zero-order hold), the controller then reads the
+    new measurement ``y`` and takes its own exact step (:attr:`OutputFeedback.step_matrix`,
+    measurements interpolated linearly between samples), which gives the next held ``U``.
+    It is :func:`delayed_sampled_loop` with no delay.
     """
     ob = of.observer
     if ob.dt is None or abs(ob.dt - dt) > 1e-15:
         ob.discretize(dt, ob.hold)
         of._build_step()
-    Cy, Dy = plant_measurement(of, plant)
-    Phi, Gam = plant._propagator(dt)
-    npl, no, nm = plant.n_state, ob.n_state, ob.n_meas
-    ip, io, iy, iu = (slice(0, npl), slice(npl, npl + no), slice(npl + no, npl + no + nm),
-                      slice(npl + no + nm, npl + no + nm + 3))
-    size = npl + no + nm + 3
-    # the new measurement on the old state: y+ = Cy (Phi s + Gam U) + Dy U
-    Yp = np.zeros((nm, size))
-    Yp[:, ip] = Cy @ Phi
-    Yp[:, iu] = Cy @ Gam + Dy
-    S = of.step_matrix                          # [s_o+; U+] = S [s_o; y_prev; y+; U]
-    T = np.zeros((size, size))
-    T[ip, ip], T[ip, iu] = Phi, Gam
-    for rows, part in ((io, S[:no]), (iu, S[no:])):
-        T[rows, io] = part[:, :no]
-        T[rows, iy] = part[:, no:no + nm]
-        T[rows] += part[:, no + nm:no + 2 * nm] @ Yp
-        T[rows, iu] += part[:, no + 2 * nm:]
-    T[iy] = Yp
-    return T
+    return delayed_sampled_loop(controller_step(of), _MeasuredPlant(of, plant), dt, 0)
 
 
 def sampled_abscissa(case: SpectrumCase, dt: float, params: PlateParameters | None = None,
-                     cache_dir=None, x1_extrapolation: float | None = None) -> tuple[float, float]:
+                     cache_dir=None, x1_extrapolation: float | None = None,
+                     x1_extrapolation_order: int | None = None) -> tuple[float, float]:
     """Slowest decay rate [1/s] of the sampled loop and that eigenvalue's frequency [rad/s].
 
     ``(log|mu| / dt, |arg mu| / dt)`` of the largest-modulus eigenvalue of
-    :func:`sampled_closed_loop`. ``x1_extrapolation`` is the controller's (its default,
-    :class:`fmu_controller.controller.ControllerSettings`, for the collocated design when None;
-    the paper's design has none).
+    :func:`sampled_closed_loop`. ``x1_extrapolation`` and ``x1_extrapolation_order`` are the
+    controller's (its defaults, :class:`fmu_controller.controller.ControllerSettings`, for the
+    collocated design when None; the paper's design has none).
     """
     params = PlateParameters() if params is None else params
     of = output_feedback(params, case, cache_dir)
     if case.mode == "collocated":
-        c = ControllerSettings().x1_extrapolation if x1_extrapolation is None else x1_extrapolation
-        of = OutputFeedback(of.observer, of.Kz, of.Ky, of.Kx, x1_extrapolation=c)
+        d = ControllerSettings()
+        of = of.with_extrapolation(d.x1_extrapolation if x1_extrapolation is None else x1_extrapolation,
+                                   d.x1_extrapolation_order if x1_extrapolation_order is None
+                                   else x1_extrapolation_order)
     plant = RiemannPlant(RiemannModel(params, case.n), nx=case.plant_nx, input="physical")
     return worst_eigenvalue(np.linalg.eigvals(sampled_closed_loop(of, plant, dt)), dt)
 
@@ -150,13 +147,16 @@ def controller_step(of: OutputFeedback) -> tuple[np.ndarray, np.ndarray, slice]:
     """The sampled controller as ``xc+ = Ac xc + Bc y+``, ``U = xc[iu]`` (the load it holds).
 
     ``xc = [s_observer; y_prev; U]`` and ``y+`` the new measurement, formed with ``U``
-    (:attr:`OutputFeedback.step_matrix`, ``x1_extrapolation`` included).
+    (:attr:`OutputFeedback.step_matrix`, ``x1_extrapolation`` included). From
+    ``x1_extrapolation_order = 3`` on, ``xc`` ends with the ``Y(1), alpha(1)`` of the sample
+    before ``y_prev``, which enter ``U`` through :attr:`OutputFeedback.G2`.
     """
     ob = of.observer
     no, nm = ob.n_state, ob.n_meas
     S = of.step_matrix                    # [s_o+; U+] = S [s_o; y_prev; y+; U]
-    n = no + nm + 3
-    io, iy, iu = slice(0, no), slice(no, no + nm), slice(no + nm, n)
+    ne = 0 if of.G2 is None else 4
+    n = no + nm + 3 + ne
+    io, iy, iu, ie = slice(0, no), slice(no, no + nm), slice(no + nm, no + nm + 3), slice(no + nm + 3, n)
     Ac, Bc = np.zeros((n, n)), np.zeros((n, nm))
     for rows, part in ((io, S[:no]), (iu, S[no:])):
         Ac[rows, io] = part[:, :no]
@@ -164,6 +164,9 @@ def controller_step(of: OutputFeedback) -> tuple[np.ndarray, np.ndarray, slice]:
         Ac[rows, iu] = part[:, no + 2 * nm:]
         Bc[rows] = part[:, no + nm:no + 2 * nm]
     Bc[iy] = np.eye(nm)
+    if ne:
+        Ac[iu, ie] = of.G2
+        Ac[ie, no + 6:no + 10] = np.eye(4)    # the last sample's edge terms move back one
     return Ac, Bc, iu
 
 

@@ -57,6 +57,9 @@ def rolloff_step(of: OutputFeedback, wc: float, order: int = 1) -> tuple[np.ndar
     ob = of.observer
     if not ob.collocated or of.step_matrix is None:
         raise ParameterError("the roll-off needs a discretized collocated output feedback")
+    if of.x1_extrapolation_order != 2:
+        raise ParameterError("the roll-off is defined on the linear extrapolation (x1_extrapolation_order = 2), "
+                             f"not on order {of.x1_extrapolation_order}")
     no, nm, N, nx = ob.n_state, ob.n_meas, ob.N, ob.nx
     S = of.step_matrix                                   # [s_o+; U+] = S [s_o; y_prev; y+; U]
     So = S[:no]
