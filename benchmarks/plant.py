@@ -14,9 +14,13 @@ Prints, for the default grid and a 1 ms communication step:
 3. the open-loop energy over 60 s (Omega_a and the mechanical energy), with
    fitted growth rates against the spectral abscissa.
 
+``--before`` also times the plate as before issue 21 (``ic_filter_speed_tolerance = 1e9``,
+``trigonometric_loads = false``) in the same run, alternating the two instances' steps so that
+both see the same machine load.
+
 Usage::
 
-    python benchmarks/plant.py [--json] [--fmu PATH] [--steps N] [--orders]
+    python benchmarks/plant.py [--json] [--fmu PATH] [--steps N] [--orders] [--before]
 """
 from __future__ import annotations
 
@@ -82,6 +86,43 @@ def convergence(orders: bool) -> dict:
             out["orders"][label] = {"successive_differences": d.tolist(),
                                     "observed_order": np.log2(d[:-1] / d[1:]).tolist()}
     return out
+
+
+#: The plate FMU's start values that give the plant before issue 21 (docs/plate_initial_state.md section 9).
+BEFORE_ISSUE_21 = {"ic_filter_speed_tolerance": 1e9, "trigonometric_loads": False}
+
+
+def step_costs(fmu: Path, steps: int, variants: dict[str, dict]) -> dict[str, float]:
+    """Median ``doStep`` [us] of one instance per variant (start values), the steps alternated."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(fmu))
+    var = {v.name: v for v in md.modelVariables}
+    unzipped = extract(str(fmu))
+    insts, times = {}, {k: [] for k in variants}
+    try:
+        for name, start in variants.items():
+            inst = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier="ElasticPlate", instanceName=name)
+            inst.instantiate()
+            inst.setupExperiment(startTime=0.0)
+            inst.enterInitializationMode()
+            for key, value in start.items():
+                setter = inst.setBoolean if var[key].type == "Boolean" else inst.setReal
+                setter([var[key].valueReference], [value])
+            inst.exitInitializationMode()
+            insts[name] = inst
+        for i in range(steps):
+            for name, inst in insts.items():
+                a = time.perf_counter()
+                inst.doStep(i * 1e-3, 1e-3)
+                times[name].append(time.perf_counter() - a)
+    finally:
+        for inst in insts.values():
+            inst.terminate()
+            inst.freeInstance()
+        shutil.rmtree(unzipped, ignore_errors=True)
+    return {name: float(np.median(t) * 1e6) for name, t in times.items()}
 
 
 def fmu_benchmark(fmu: Path, steps: int, t_energy: float) -> dict:
@@ -179,6 +220,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=3000, help="timed doStep calls (default 3000)")
     parser.add_argument("--energy-time", type=float, default=60.0, help="open-loop energy horizon, s")
     parser.add_argument("--orders", action="store_true", help="also run refinement sequences (slower)")
+    parser.add_argument("--before", action="store_true", help="also time the plate before issue 21, same run")
     args = parser.parse_args(argv)
 
     with tempfile.TemporaryDirectory(prefix="plant_bench_") as tmp:
@@ -188,6 +230,9 @@ def main(argv: list[str] | None = None) -> int:
 
             fmu = build_named("ElasticPlate", tmp)
         speed = fmu_benchmark(fmu, args.steps, args.energy_time)
+        if args.before:
+            speed["doStep_median_us_default_vs_before"] = step_costs(
+                fmu, args.steps, {"default": {}, "before issue 21": BEFORE_ISSUE_21})
     conv = convergence(args.orders)
     result = {"speed": speed, "convergence": conv}
     if args.json:
@@ -200,6 +245,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  doStep (median, fmpy)        {speed['doStep_median_us']:8.1f} us   (p90 {speed['doStep_p90_us']:.1f} us)")
     print(f"  setReal+doStep+getReal(edge) {speed['exchange_median_us']:8.1f} us")
     print(f"  getReal(all outputs)         {speed['getReal_all_outputs_median_us']:8.1f} us")
+    for name, us in speed.get("doStep_median_us_default_vs_before", {}).items():
+        print(f"  doStep, alternated: {name:16s} {us:8.1f} us")
     f = conv["fine_grid"]
     print(f"\nFree-edge modal amplitudes at t = 10 (x 1e-3), default vs twice finer "
           f"(Q{f['x_order']} x {f['nx']}, Q1 x {f['ny']}):")

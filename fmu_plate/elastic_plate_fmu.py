@@ -7,8 +7,9 @@ where all numerics live.
 Variables (FMI structured names, 1-based; ``Ns`` stations and ``Nxf`` field rows
 are fixed at build time by ``build_config.json``, see :mod:`fmu_common.contract`):
 
-- inputs ``U1[j]``, ``U2[j]``, ``U3[j]``: boundary loads at (1, y_j), piecewise
-  linear in y between stations ``y_j = (j-1) L/(Ns-1)``;
+- inputs ``U1[j]``, ``U2[j]``, ``U3[j]``: boundary loads at (1, y_j), the samples at the
+  stations ``y_j = (j-1) L/(Ns-1)`` of the spanwise sum they represent (or piecewise linear
+  in y between them with ``trigonometric_loads = false``, :mod:`fmu_plate.station_loads`);
 - outputs at the free edge (0, y_j): ``w[j]``, ``w_t[j]``, ``w_x[j]``,
   ``alpha[j]``, ``alpha_t[j]``, ``alpha_x[j]``, ``beta[j]``, ``beta_t[j]``,
   ``beta_x[j]``; at the actuated edge (1, y_j): ``act_w[j]``, ``act_w_t[j]``,
@@ -17,10 +18,10 @@ are fixed at build time by ``build_config.json``, see :mod:`fmu_common.contract`
   conserved mechanical energy); fields ``w_field[i,j]``, ``alpha_field[i,j]``,
   ``beta_field[i,j]`` at ``x_i = (i-1)/(Nxf-1)``;
 - parameters ``eps``, ``mu1``, ``mu2``, ``a``, ``theta``, ``xi``, ``L``, ``damping``,
-  ``ic_scale``, ``dt_max``, the grid ``nx``, ``x_order``, ``ny_per_station``, and the
-  Booleans ``ic_smooth`` (start from the smooth, compatible state) and ``ic_filter``
-  (drop the grid's unresolved eigenmodes from the initial state,
-  ``docs/plate_initial_state.md``).
+  ``ic_scale``, ``dt_max``, ``load_bandwidth``, ``ic_filter_speed_tolerance``, the grid
+  ``nx``, ``x_order``, ``ny_per_station``, and the Booleans ``ic_smooth`` (start from the
+  smooth, compatible state), ``ic_filter`` (drop the grid's unresolved eigenmodes from the
+  initial state, ``docs/plate_initial_state.md``) and ``trigonometric_loads``.
 
 Initialization builds the discretization (an eigen-decomposition per y-transform
 block). Outputs are computed on request and cached until the state changes: both
@@ -49,6 +50,7 @@ from fmu_common.contract import (ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS, 
                                  field_x_grid, load_build_config)
 from fmu_plate.initial import IC_FILTER_CUTOFF, SMOOTH_AMPLITUDE, InitialStateSpec
 from fmu_plate.load_band import LOAD_BANDWIDTH
+from fmu_plate.station_loads import TRIGONOMETRIC_LOADS
 from fmu_common.parameters import ParameterError, PlateParameters
 from fmu_plate.plate2d import (
     PlateError,
@@ -81,6 +83,14 @@ REAL_PARAMETERS: dict[str, tuple[float, str]] = {
                        "as libcosim) drives the finer plates' edge modes above a few hundred rad/s "
                        "unstable; 300 is stable with up to two steps of delay at 1 ms on every plate "
                        "measured (docs/collocated.md, section 9.7). 1e9 drives every mode (rad/s, > 0)"),
+    "ic_filter_speed_tolerance": (_DEFAULT_IC.filter_speed_tolerance, "with ic_filter, also remove from the initial state the "
+                                  "eigenmodes that the grid carries at the wrong speed: per spanwise mode and "
+                                  "field, every mode from the first x-wavenumber rank whose discrete group "
+                                  "velocity is off the continuum Timoshenko plate's by more than this fraction "
+                                  "of the wave speed (rank 11 of 32 on the default grid). The closed loop "
+                                  "otherwise keeps a floor near 3e-6 E(0) on them and on the outlier modes the "
+                                  "loads excite while removing them (docs/plate_initial_state.md, section 9); "
+                                  "1e9 keeps every speed, the filter before issue 21 (fraction, > 0)"),
 }
 
 #: Integer grid parameters: name -> (default, description).
@@ -99,12 +109,18 @@ BOOLEAN_PARAMETERS: dict[str, tuple[bool, str]] = {
                   "cos(pi y/L), zero velocities, times ic_scale, instead of the paper's (Boolean)"),
     "ic_filter": (_DEFAULT_IC.filter_cutoff is not None, f"remove from the initial state the eigenmodes whose "
                   f"x-wavenumber exceeds {IC_FILTER_CUTOFF} pi nx x_order (the grid's outlier branches, which "
-                  "it does not resolve; the top 27 % of the eigenmodes on the default grid) and those above "
-                  "load_bandwidth, which the loads do not reach: on the paper's "
-                  "state that is 0.8 % of the mechanical energy (Omega_a changes by 0.9 %); without it that "
-                  "content stays, about 9e-3 E(0) at t = 10 in the closed loop, since the part above "
-                  "load_bandwidth is never driven (docs/plate_initial_state.md, section 5); false keeps "
-                  "the raw sampled state (Boolean)"),
+                  "it does not resolve), those the grid carries at the wrong speed (ic_filter_speed_tolerance) "
+                  "and those above load_bandwidth, which the loads do not reach: on the paper's state and the "
+                  "default grid that keeps ranks 0..10 of 33 per field and spanwise mode and removes 1.8 % of "
+                  "the mechanical energy (Omega_a changes by 2.0 %); without it that content stays, about 9e-3 "
+                  "E(0) at t = 10 in the closed loop, since the part above load_bandwidth is never driven "
+                  "(docs/plate_initial_state.md, sections 5 and 9); false keeps the raw sampled state (Boolean)"),
+    "trigonometric_loads": (TRIGONOMETRIC_LOADS, "spread the station loads over y as the trigonometric sum "
+                            "the stations represent (sines n = 1..Ns-2 for U1, U2, cosines n = 0..Ns-1 for "
+                            "U3), so that a load pattern of spanwise mode n loads that mode only; false "
+                            "interpolates piecewise linearly between the stations, as before issue 21, "
+                            "which also loads the aliases 2(Ns-1) -+ n that the stations sample as mode n "
+                            "(docs/plate_initial_state.md, sections 8.3 and 9) (Boolean)"),
 }
 
 # value kinds of the real buffer (_EDGE: both edges' measurements, computed together)
@@ -220,9 +236,10 @@ class ElasticPlate(Fmi2Slave):
             grid = PlateGrid(nx=self.nx, x_order=self.x_order, ny_per_station=self.ny_per_station, stations=NS)
             # damping and dt_max are checked by PlateModel, ic_scale by InitialStateSpec (once each)
             spec = InitialStateSpec(scale=values["ic_scale"], smooth=self.ic_smooth,
-                                    filter_cutoff=IC_FILTER_CUTOFF if self.ic_filter else None)
+                                    filter_cutoff=IC_FILTER_CUTOFF if self.ic_filter else None,
+                                    filter_speed_tolerance=values["ic_filter_speed_tolerance"])
             model = PlateModel(params, grid, damping=values["damping"], dt_max=values["dt_max"],
-                               load_bandwidth=values["load_bandwidth"])
+                               load_bandwidth=values["load_bandwidth"], trigonometric_loads=self.trigonometric_loads)
             state = model.initial_state_from_spec(spec, t0=self._start_time)
         except (ParameterError, PlateError) as exc:  # logged by the guard, fmi2Error
             raise HostError(f"ElasticPlate initialization failed: {exc}") from exc

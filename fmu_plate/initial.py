@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fmu_common.parameters import ParameterError, PlateParameters, check_finite, check_mode
+from fmu_plate.resolved_modes import SPEED_TOLERANCE, check_speed_tolerance
 
 __all__ = [
     "ModalInitialValues",
@@ -288,6 +289,12 @@ class InitialStateSpec:
         as sampled (the paper's raw state, reproducible). In (0, 2]. The default,
         :data:`IC_FILTER_CUTOFF`, is the state the grid resolves
         (``docs/plate_initial_state.md``, section 5).
+    filter_speed_tolerance : float
+        ``ic_filter_speed_tolerance``: with the filter on, also remove the eigenmodes that the
+        grid carries at a group velocity off the continuum Timoshenko plate's by more than
+        this fraction of the wave speed (:mod:`fmu_plate.resolved_modes`,
+        ``docs/plate_initial_state.md`` section 9); > 0, ``inf`` keeps every speed (the
+        wavenumber cutoff alone, the filter before issue 21).
     values : ModalInitialValues, optional
         The paper state's per-mode values; ignored when ``smooth``.
     """
@@ -296,6 +303,7 @@ class InitialStateSpec:
     smooth: bool = False
     filter_cutoff: float | None = IC_FILTER_CUTOFF
     values: ModalInitialValues | None = None
+    filter_speed_tolerance: float = SPEED_TOLERANCE
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scale", check_finite("ic_scale", self.scale))
@@ -307,5 +315,6 @@ class InitialStateSpec:
             if not 0.0 < c <= 2.0:
                 raise ParameterError(f"ic_filter cutoff = {c!r} must be in (0, 2] (fraction of pi nx x_order)")
             object.__setattr__(self, "filter_cutoff", c)
+        object.__setattr__(self, "filter_speed_tolerance", check_speed_tolerance(self.filter_speed_tolerance))
         if self.values is not None and not isinstance(self.values, ModalInitialValues):
             raise ParameterError(f"values must be ModalInitialValues, got {type(self.values).__name__}")

@@ -67,6 +67,8 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from .load_band import LOAD_BANDWIDTH, check_load_bandwidth, driven_modes
+from .station_loads import TRIGONOMETRIC_LOADS, station_interpolation
+from .resolved_modes import SPEED_TOLERANCE, check_speed_tolerance, kinetic_family, speed_resolved
 from .initial import InitialStateSpec, ModalInitialValues, paper_initial_fields, smooth_initial_fields
 from fmu_common.blas import blas_single, single_threaded_blas
 from fmu_common.host_steps import same_step, substeps
@@ -614,6 +616,10 @@ class PlateModel:
         The loads drive only the eigenmodes with frequency ``|Im lambda|`` up to this
         [rad/s]; the others evolve as on the open plate (:mod:`fmu_plate.load_band`,
         ``docs/model.md`` section 7). ``inf`` drives every mode.
+    trigonometric_loads : bool
+        Spread the station loads over y as the trigonometric sum the stations represent
+        (True: a controlled mode n loads block n only) or piecewise linearly (False, as
+        before issue 21); :mod:`fmu_plate.station_loads`.
     blocks : sequence of int, optional
         Transform indices k (0..ny) to build; all by default. The blocks are
         exactly decoupled, so a model restricted to the indices an initial state
@@ -640,6 +646,7 @@ class PlateModel:
         blowup_limit: float = DEFAULT_BLOWUP_LIMIT,
         blocks: Sequence[int] | np.ndarray | None = None,
         load_bandwidth: float = LOAD_BANDWIDTH,
+        trigonometric_loads: bool = TRIGONOMETRIC_LOADS,
     ) -> None:
         if not isinstance(params, PlateParameters):
             raise ParameterError(f"params must be PlateParameters, got {type(params).__name__}")
@@ -664,6 +671,9 @@ class PlateModel:
         self.blocks = kidx
         self._all_blocks = kidx.size == ny + 1
         self.load_bandwidth = check_load_bandwidth(load_bandwidth)
+        if not isinstance(trigonometric_loads, (bool, np.bool_)):
+            raise ParameterError(f"trigonometric_loads = {trigonometric_loads!r} must be a Boolean")
+        self.trigonometric_loads = bool(trigonometric_loads)
         g = self.grid
         self.xel = x_element_matrices(g.nx, g.x_order)
         self.ymat = y_matrices_q1(g.ny, params.L)
@@ -672,7 +682,7 @@ class PlateModel:
         self.station_nodes = np.arange(g.stations) * g.ny_per_station
         self.stations = self.y_nodes[self.station_nodes]
         key = (tuple(sorted(params.as_dict().items())), self.grid, self.damping, tuple(kidx.tolist()),
-               self.load_bandwidth)
+               self.load_bandwidth, self.trigonometric_loads)
         with _DECOMP_LOCK:
             shared = _DECOMP_CACHE.get(key)
             if shared is not None:
@@ -764,10 +774,11 @@ class PlateModel:
         Returns
         -------
         tuple
-            ``(n, rows, lam, V, Vinv, gain, M, Kc, kx)``: block size, its rows in
-            the padded ``[q; v]`` layout, kept eigenvalues, weighted
+            ``(n, rows, lam, V, Vinv, gain, M, Kc, kx, family)``: block size, its rows
+            in the padded ``[q; v]`` layout, kept eigenvalues, weighted
             eigenvectors, rows of ``V^-1``, modal gains of the loads, the mass
-            and strain-energy matrices and the modes' x wavenumbers.
+            and strain-energy matrices, the modes' x wavenumbers and the field
+            (0, 1, 2: w, alpha, beta) with most of each mode's kinetic norm.
 
         Raises
         ------
@@ -797,7 +808,9 @@ class PlateModel:
         gain = Vinv[keep][:, n:] @ sla.cho_solve(cf, B)
         rows = np.arange(2 * N) if n == N else np.concatenate([np.arange(2 * n1, N), N + np.arange(2 * n1, N)])
         kx = self._mode_wavenumbers(V[:n, keep], n // n1)
-        return n, rows, lam[keep], V[:, keep] * wgt, Vinv[keep], gain, M, Kc, kx
+        p = self.params
+        family = kinetic_family(V[:n, keep], self.xel.M, (p.a, p.mu1, p.mu2))
+        return n, rows, lam[keep], V[:, keep] * wgt, Vinv[keep], gain, M, Kc, kx, family
 
     def _block_grams(self, n: int, rows: np.ndarray, M: np.ndarray, Kc: np.ndarray,
                      mu: float, kap: float) -> tuple[sp.csr_matrix, sp.csr_matrix]:
@@ -831,13 +844,15 @@ class PlateModel:
         lam_all = np.zeros((nb, mmax), complex)  # padding: lam = 0, zero gain, zero state
         gain_all = np.zeros((nb, mmax, 3), complex)
         kx_all = np.zeros((nb, mmax))
+        family_all = np.full((nb, mmax), 2)  # padding modes: any family, they are never kept
         V_all = np.zeros((nb, 2 * N, mmax), complex)
         Vinv_all = np.zeros((nb, mmax, 2 * N), complex)
         gram_o, gram_h = [], []
-        for b, (n, rows, lam, V, Vinv, gain, M, Kc, kx) in enumerate(decomp):
+        for b, (n, rows, lam, V, Vinv, gain, M, Kc, kx, family) in enumerate(decomp):
             m = lam.size
             lam_all[b, :m] = lam
             kx_all[b, :m] = kx
+            family_all[b, :m] = family
             gain_all[b, :m] = gain
             V_all[b][np.ix_(rows, np.arange(m))] = V
             Vinv_all[b][np.ix_(np.arange(m), rows)] = Vinv
@@ -846,6 +861,7 @@ class PlateModel:
             gram_h.append(Gh)
         self._lam = lam_all
         self._kx = kx_all
+        self._family = family_all
         self._driven = driven_modes(lam_all, self.load_bandwidth)  # the load band (load_band.py)
         self._gain = np.where(self._driven[..., None], gain_all, 0.0)
         self._Vinv = Vinv_all
@@ -858,8 +874,8 @@ class PlateModel:
     def _build_transforms(self, mu: np.ndarray, sig: np.ndarray) -> None:
         """y transforms restricted to the built blocks, the station maps and the load transforms.
 
-        Inputs: station values -> piecewise-linear nodal values -> consistent
-        loads -> transform (U1, U2 on the sine space, U3 on the cosine space).
+        Inputs: station values -> nodal values (:func:`fmu_plate.station_loads.station_interpolation`)
+        -> consistent loads -> transform (U1, U2 on the sine space, U3 on the cosine space).
         """
         g, ny, kidx = self.grid, self.grid.ny, self.blocks
         S, Cc, D = y_transforms(ny)
@@ -870,15 +886,10 @@ class PlateModel:
         # alpha_y on the edge: the L2 projection of d/dy of the sine-space trace onto
         # the cosine space is diagonal in k: d_k = (sigma_k / mu_k) alpha_k.
         self._dy = np.where(sig != 0.0, sig / mu, 0.0)
-        Iy = np.zeros((ny + 1, g.stations))
-        r = np.arange(g.ny_per_station + 1) / g.ny_per_station
-        for j in range(g.stations - 1):
-            nodes = j * g.ny_per_station + np.arange(g.ny_per_station + 1)
-            Iy[nodes, j] = 1.0 - r
-            Iy[nodes, j + 1] = r
+        I_sin, I_cos = station_interpolation(g.ny_per_station, g.stations, self.trigonometric_loads)
         My = self.ymat.M
-        T_sin = S.T @ My @ Iy
-        T_cos = Cc.T @ My @ Iy
+        T_sin = S.T @ My @ I_sin
+        T_cos = Cc.T @ My @ I_cos
         self._T_load = np.stack([T_sin[kidx], T_sin[kidx], T_cos[kidx]])   # U1, U2 sine; U3 cosine
 
     def _build_edge_maps(self) -> None:
@@ -952,22 +963,44 @@ class PlateModel:
         return self._kx <= cutoff * self.x_resolution
 
     @property
+    def mode_families(self) -> list[np.ndarray]:
+        """Per block, the field (0, 1, 2: w, alpha, beta) with most of each mode's kinetic norm."""
+        return [self._family[b, :m].copy() for b, m in enumerate(self._n_modes)]
+
+    def speed_resolved_modes(self, tolerance: float = SPEED_TOLERANCE) -> np.ndarray:
+        """Mask ``(n_blocks, n_modes)`` of the modes the grid carries at the continuum's speed.
+
+        :func:`fmu_plate.resolved_modes.speed_resolved` per block, with the block's Q1 y
+        symbols (``docs/plate_initial_state.md`` section 9); ``inf`` keeps every mode.
+        """
+        tolerance = check_speed_tolerance(tolerance)
+        mask = np.zeros(self._lam.shape, bool)
+        mu, kap, sig = (s[self.blocks] for s in _y_symbols(self.grid.ny, self.params.L))
+        for b, m in enumerate(self._n_modes):
+            mask[b, :m] = True if math.isinf(tolerance) else speed_resolved(
+                np.abs(self._lam[b, :m].imag), self._kx[b, :m], self._family[b, :m], self.params,
+                kap[b] / mu[b], sig[b] / mu[b], tolerance)
+        return mask
+
+    @property
     def driven_modes(self) -> np.ndarray:
         """Mask ``(n_blocks, n_modes)`` of the modes the loads drive (the load band)."""
         return self._driven.copy()
 
-    def filter_state(self, state: PlateState, cutoff: float) -> PlateState:
-        """The state without its eigenmodes above ``cutoff`` times the x-resolution or above the load band.
+    def filter_state(self, state: PlateState, cutoff: float, speed_tolerance: float = SPEED_TOLERANCE) -> PlateState:
+        """The state on the modes the grid resolves and the loads reach; the others are zeroed.
 
-        What is kept is what the grid resolves and the loads can reach, so a
-        closed loop can remove all of it; what is dropped would stay at the
-        open plate's rate (``docs/plate_initial_state.md`` section 5,
-        ``docs/model.md`` section 7). The modes are exactly decoupled, so the
-        coordinates that are kept evolve as before.
+        Kept: ``kx <= cutoff`` times the x-resolution (:meth:`resolved_modes`), a group velocity
+        within ``speed_tolerance`` of the continuum's (:meth:`speed_resolved_modes`; ``inf``
+        drops this test) and a frequency within the load band. So a closed loop can remove all
+        of it, and what is dropped would stay at the open plate's rate
+        (``docs/plate_initial_state.md`` sections 5 and 9, ``docs/model.md`` section 7). The
+        modes are exactly decoupled, so the coordinates that are kept evolve as before.
         """
         if state.z.shape != self._lam.shape:
             raise PlateInputError(f"state has shape {state.z.shape}, expected {self._lam.shape}")
-        return PlateState(state.t, np.where(self.resolved_modes(cutoff) & self._driven, state.z, 0.0))
+        keep = self.resolved_modes(cutoff) & self.speed_resolved_modes(speed_tolerance) & self._driven
+        return PlateState(state.t, np.where(keep, state.z, 0.0))
 
     # ------------------------------------------------------------------ states
     def rest_state(self, t0: float = 0.0) -> PlateState:
@@ -1031,6 +1064,7 @@ class PlateModel:
         *,
         smooth: bool = InitialStateSpec.smooth,
         ic_filter: float | None = InitialStateSpec.filter_cutoff,
+        filter_speed_tolerance: float = InitialStateSpec.filter_speed_tolerance,
     ) -> PlateState:
         """The paper's modal initial state (w, alpha: n = 1..3; beta: n = 0..3), scaled.
 
@@ -1057,8 +1091,13 @@ class PlateModel:
             :data:`fmu_plate.initial.IC_FILTER_CUTOFF`, keeps what the grid resolves;
             None keeps the sampled state, so the paper's raw state is reproduced.
             See ``docs/plate_initial_state.md``, section 5.
+        filter_speed_tolerance : float
+            With ``ic_filter``, also remove the modes whose group velocity is off the
+            continuum's by more than this fraction of the wave speed
+            (:meth:`speed_resolved_modes`); ``inf`` keeps every speed.
         """
-        spec = InitialStateSpec(scale=ic_scale, smooth=smooth, filter_cutoff=ic_filter, values=values)
+        spec = InitialStateSpec(scale=ic_scale, smooth=smooth, filter_cutoff=ic_filter, values=values,
+                                filter_speed_tolerance=filter_speed_tolerance)
         return self.initial_state_from_spec(spec, t0)
 
     def initial_state_from_spec(self, spec: InitialStateSpec, t0: float = 0.0) -> PlateState:
@@ -1071,7 +1110,7 @@ class PlateModel:
             fields = self.paper_initial_fields(spec.scale, spec.values)
         state = self.state_from_fields(**fields, t0=t0)
         if spec.filter_cutoff is not None:
-            state = self.filter_state(state, spec.filter_cutoff)
+            state = self.filter_state(state, spec.filter_cutoff, spec.filter_speed_tolerance)
         return state
 
     # ------------------------------------------------------------------ stepping
@@ -1156,8 +1195,9 @@ class PlateModel:
         dt : float
             Step (seconds, > 0); split into sub-steps of at most ``dt_max``.
         U1, U2, U3 : array of Ns, optional
-            Boundary loads at (1, y_j), piecewise linear in y between stations:
-            shear force U1 and moments U2, U3 (dimensionless); zero when omitted.
+            Boundary loads at (1, y_j), spread over y as :attr:`trigonometric_loads`
+            says (:mod:`fmu_plate.station_loads`): shear force U1 and moments U2, U3
+            (dimensionless); zero when omitted.
 
         Raises
         ------

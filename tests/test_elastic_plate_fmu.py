@@ -157,12 +157,12 @@ def test_simulate_fmu_in_a_fresh_process(fmu_path, tmp_path):
     for path in res["mods"].values():  # the FMU's bundled code ran, not a source tree or an installed copy
         assert Path(path).resolve().is_relative_to(Path(res["unzipped"]).resolve() / "resources"), path
     # w at (0, L/4) from the default state, the paper's filtered to what the grid resolves
-    # (docs/plate_initial_state.md, section 5), as the in-process model gives it; the raw paper state
-    # has 0.01 (sin(pi/4) + sin(pi/2) + sin(3 pi/4)) there, and the filter moves it by 1.8 %
+    # (docs/plate_initial_state.md, sections 5 and 9), as the in-process model gives it; the raw paper
+    # state has 0.01 (sin(pi/4) + sin(pi/2) + sin(3 pi/4)) there, and the filter moves it by 4.1 %
     model = PlateModel(PlateParameters(), PlateGrid(stations=NS))
     w0 = model.edge_output_arrays(model.initial_state())[0][EDGE_MEASUREMENTS.index("w"), 9]
     assert res["w"][0] == pytest.approx(w0, rel=1e-12)
-    assert w0 == pytest.approx(0.01 * (1 + math.sqrt(2)), rel=0.03)  # the paper's state, filtered
+    assert w0 == pytest.approx(0.01 * (1 + math.sqrt(2)), rel=0.05)  # the paper's state, filtered
     assert np.all(np.isfinite(res["w"])) and np.all(np.isfinite(res["bx"]))
     assert np.ptp(res["e"]) < 1e-3 * res["e"][0]
 

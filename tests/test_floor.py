@@ -67,22 +67,32 @@ def test_block_shares_add_up_and_branches_cover_the_state(full_plate):
     where = energy_breakdown(full_plate, state, blocks=len(full_plate.blocks))
     # the blocks are orthogonal in Omega_a, so their shares add up to 1 to rounding
     assert_allclose(sum(b["share"] for b in where["blocks"]), 1.0, rtol=1e-12)
-    outlier_only = full_plate.filter_state(state, 2.0).z - full_plate.filter_state(state, 0.9).z
+    outlier_only = (full_plate.filter_state(state, 2.0, math.inf).z
+                    - full_plate.filter_state(state, 0.9, math.inf).z)  # the wavenumber cutoff alone
     e = branch_energies(full_plate, PlateState(0.0, outlier_only))
     assert_allclose(e["outlier"], full_plate.energy(PlateState(0.0, outlier_only)), rtol=1e-12)
     assert e["acoustic top"] == 0.0 and e["acoustic low"] == 0.0
     assert set(where["branches"]) == set(BRANCHES)
 
 
-def test_station_loads_alias_onto_72_plus_minus_n(full_plate):
+def test_linear_station_loads_alias_onto_72_plus_minus_n(full_plate):
     # On 36 station intervals, sin((72 -+ n) pi j/36) = -+ sin(n pi j/36): the piecewise-linear
     # interpolant's error lands on the blocks 72 -+ n of the 108-element grid.
-    rows = {(r["n"], r["load"]): r for r in load_transfer(full_plate)}
+    linear = experiment_plant(full_plate, trigonometric_loads=False)
+    rows = {(r["n"], r["load"]): r for r in load_transfer(linear)}
     for n in (1, 2, 3):
         r = rows[(n, "U1")]
         assert set(r["largest_beyond_N"][:2]) == {72 - n, 72 + n}
         assert 0.0 < r["beyond_N"] < 1e-5
         assert_allclose(r["own"] + r["beyond_N"], 1.0, rtol=1e-12)
+
+
+def test_trigonometric_station_loads_reach_only_the_controlled_mode(full_plate):
+    # A sampled sine or cosine is one transform vector of the Q1 y grid, so the plate's default
+    # loads put the controller's mode n on block n alone; measured 6e-29 elsewhere (rounding of
+    # squared shares), bound 1e-24.
+    for r in load_transfer(full_plate):
+        assert r["beyond_N"] < 1e-24 and r["own"] > 1.0 - 1e-12
 
 
 def test_experiment_plant_restricts_the_loads(full_plate):
@@ -96,6 +106,9 @@ def test_experiment_plant_restricts_the_loads(full_plate):
     assert_allclose(blocks[~far], built[~far], rtol=0, atol=0)  # the same products on the kept blocks
     outlier = ~full_plate.resolved_modes(0.9)
     assert np.abs(built[outlier]).max() > 0.0 and not resolved[outlier].any()
+    speed = experiment_plant(full_plate, "speed-resolved").step(rest, 1e-3, u, None, None).z
+    slow = ~full_plate.speed_resolved_modes()
+    assert np.abs(built[slow]).max() > 0.0 and not speed[slow].any()
     with pytest.raises(ParameterError, match="loads"):
         experiment_plant(full_plate, "everywhere")
 
@@ -107,6 +120,10 @@ def test_floor_case_validates():
         FloorCase(substeps=0)
     with pytest.raises(ParameterError, match="delta"):
         FloorCase(delta=-1.0)
+    with pytest.raises(ParameterError, match="speed_tolerance"):
+        FloorCase(speed_tolerance=0.0)
+    with pytest.raises(ParameterError, match="trigonometric_loads"):
+        FloorCase(trigonometric_loads=1)
 
 
 @pytest.mark.slow

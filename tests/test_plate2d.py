@@ -140,18 +140,37 @@ def test_block_statics_solve_the_mode_equations_with_their_edge_conditions():
 
 
 # --------------------------------------------------------------------------- time integration
-def test_modal_stepper_equals_newmark_with_sparse_lu():
+def _trigonometric_nodal(y: np.ndarray, stations: np.ndarray, U: np.ndarray, cosine: bool) -> np.ndarray:
+    """The trigonometric sum through the station values, solved for directly (not by DST/DCT)."""
+    L, M = stations[-1], stations.size - 1
+    if cosine:
+        n, at = np.arange(M + 1), slice(None)
+        basis = np.cos
+    else:
+        n, at = np.arange(1, M), slice(1, -1)
+        basis = np.sin
+    c = np.linalg.solve(basis(np.pi * np.outer(stations[at], n) / L), U[at])
+    return basis(np.pi * np.outer(y, n) / L) @ c
+
+
+@pytest.mark.parametrize("trigonometric", [True, False])
+def test_modal_stepper_equals_newmark_with_sparse_lu(trigonometric):
     """The per-block modal trapezoidal step is the Newmark average-acceleration step."""
     params = PAPER.replace(theta=0.2, xi=0.5)
     grid = PlateGrid(nx=3, x_order=2, ny_per_station=2, stations=5)
-    model = PlateModel(params, grid, damping=0.01)
+    model = PlateModel(params, grid, damping=0.01, trigonometric_loads=trigonometric)
     ref = assemble_reference(params, grid, damping=0.01)
     fields = model.paper_initial_fields()
     q0, v0 = nodal_vectors(model, fields)
     y = model.y_nodes
     U1, U2, U3 = np.array([0.0, 0.3, -0.2, 0.1, 0.0]), np.linspace(0.1, -0.1, 5), np.full(5, 0.05)
-    # independent piecewise-linear interpolation of the station values
-    u_nodal = np.concatenate([np.interp(y, model.stations, U) for U in (U1, U2, U3)])
+    # independent interpolation of the station values: the trigonometric sum through them, or
+    # piecewise linear (U2's end values are no sine's: the trigonometric sine sum ignores them)
+    if trigonometric:
+        u_nodal = np.concatenate([_trigonometric_nodal(y, model.stations, U, cos)
+                                  for U, cos in ((U1, False), (U2, False), (U3, True))])
+    else:
+        u_nodal = np.concatenate([np.interp(y, model.stations, U) for U in (U1, U2, U3)])
     q, v, _ = newmark_reference(ref, q0, v0, 1e-3, 300, u=u_nodal)
     raw = model.initial_state(ic_filter=None)  # the sampled fields, as the reference's
     state = model.advance(raw, 1e-3, 300, U1, U2, U3)
@@ -159,7 +178,8 @@ def test_modal_stepper_equals_newmark_with_sparse_lu():
     np.testing.assert_allclose(qm, q, rtol=0, atol=1e-10 * np.abs(q).max())
     np.testing.assert_allclose(vm, v, rtol=0, atol=1e-9 * np.abs(v).max())
     # 300 sub-steps of one 0.3 s communication step, in closed form, are the same
-    big = PlateModel(params, grid, damping=0.01, dt_max=1e-3).step(raw, 0.3, U1, U2, U3)
+    big = PlateModel(params, grid, damping=0.01, dt_max=1e-3, trigonometric_loads=trigonometric).step(
+        raw, 0.3, U1, U2, U3)
     np.testing.assert_allclose(big.z, state.z, rtol=0, atol=1e-12 * np.abs(state.z).max())
 
 
@@ -454,7 +474,7 @@ def test_filter_leaves_the_resolved_modes_exactly_unchanged():
     grid = PlateGrid(nx=3, x_order=4, ny_per_station=1, stations=9)
     model = PlateModel(PAPER.replace(theta=0.3), grid)
     raw, filt = model.initial_state(ic_filter=None), model.initial_state(ic_filter=IC_FILTER_CUTOFF)
-    keep = model.resolved_modes(IC_FILTER_CUTOFF)
+    keep = model.resolved_modes(IC_FILTER_CUTOFF) & model.speed_resolved_modes() & model.driven_modes
     assert 0 < (~keep & (np.abs(raw.z) > 0)).sum() and not np.any(filt.z[~keep])
     np.testing.assert_array_equal(filt.z[keep], raw.z[keep])
     U = (np.linspace(0, 0.1, 9), np.full(9, 0.02), np.sin(np.arange(9.0)))

@@ -1,4 +1,4 @@
-"""What holds the closed loop's energy floor (``docs/plate_initial_state.md``, section 8).
+"""What holds the closed loop's energy floor (``docs/plate_initial_state.md``, sections 8 and 9).
 
 Measurement only: nothing here is bundled in an FMU or changes a default. The tools are
 
@@ -15,8 +15,10 @@ Measurement only: nothing here is bundled in an FMU or changes a default. The to
 - :func:`load_transfer`: what a unit load pattern on a controlled mode, sampled at the stations
   as the controller synthesizes it, puts into each block of the plate;
 - :func:`experiment_plant`: the plate with its loads restricted (to the controlled blocks, to the
-  resolved modes, or both) or with finer internal steps, for the decisive runs of
-  :func:`run_case`; :func:`fmu_energy` checks one run through both FMUs.
+  resolved modes, or both), spread linearly or trigonometrically between the stations, or with
+  finer internal steps, for the decisive runs of :func:`run_case` (:data:`EXPERIMENTS`, with the
+  plant before issue 21 and each of its remedies); :func:`fmu_energy` checks one run through
+  both FMUs.
 
 Run ``python -m verification.floor [--fmu-dir DIR] [--json]``; it prints the tables of the
 section (about 2 minutes on one core).
@@ -35,8 +37,10 @@ import numpy as np
 from fmu_common.parameters import ParameterError, PlateParameters, check_int, check_positive
 from fmu_controller.controller import ControllerSettings
 from fmu_controller.projection import StationTransform
+from fmu_plate import resolved_modes
 from fmu_plate.initial import IC_FILTER_CUTOFF, InitialStateSpec
 from fmu_plate.plate2d import PlateGrid, PlateModel, PlateState
+from fmu_plate.station_loads import TRIGONOMETRIC_LOADS
 from plate_studies.inprocess import run_inprocess
 
 __all__ = [
@@ -50,8 +54,9 @@ FAMILIES = ("w", "alpha", "beta")
 #: How the loads reach the plate in :func:`experiment_plant`. ``stations``: as the plant does
 #: (piecewise linear between the stations, every block and mode); ``controlled-blocks``: only
 #: blocks k = 0..N; ``resolved-modes``: only the modes with kx <= IC_FILTER_CUTOFF pi N, in
-#: every block; ``controlled-resolved``: both restrictions.
-LOAD_PATHS = ("stations", "controlled-blocks", "resolved-modes", "controlled-resolved")
+#: every block; ``controlled-resolved``: both restrictions; ``speed-resolved``: only the modes the
+#: grid carries at the continuum's speed (``PlateModel.speed_resolved_modes``, the default tolerance).
+LOAD_PATHS = ("stations", "controlled-blocks", "resolved-modes", "controlled-resolved", "speed-resolved")
 #: The x-wavenumber bands of :func:`energy_breakdown` (the label of ``mode_wavenumbers`` over pi N):
 #: the outlier branch above IC_FILTER_CUTOFF, the dispersive top of the acoustic branch above 0.5.
 BRANCH_BANDS = {"outlier": (IC_FILTER_CUTOFF, math.inf), "acoustic top": (0.5, IC_FILTER_CUTOFF),
@@ -80,6 +85,12 @@ class FloorCase:
         the raw sampled state.
     smooth : bool
         Start from the smooth compatible state instead of the paper's.
+    speed_tolerance : float
+        The filter's group-velocity tolerance (``initial_state(filter_speed_tolerance=...)``):
+        the plate's default; ``inf`` gives the filter before issue 21.
+    trigonometric_loads : bool
+        How the plate spreads the station loads over y (:mod:`fmu_plate.station_loads`): the
+        plate's default; False gives the piecewise-linear loads before issue 21.
     stop, step : float
         Final time and communication step [s].
     """
@@ -90,6 +101,8 @@ class FloorCase:
     substeps: int = 1
     cutoff: float | None = IC_FILTER_CUTOFF
     smooth: bool = False
+    speed_tolerance: float = InitialStateSpec.filter_speed_tolerance
+    trigonometric_loads: bool = TRIGONOMETRIC_LOADS
     stop: float = 10.0
     step: float = 1e-3
 
@@ -99,9 +112,12 @@ class FloorCase:
         if self.loads not in LOAD_PATHS:
             raise ParameterError(f"loads = {self.loads!r}: use one of {', '.join(LOAD_PATHS)}")
         object.__setattr__(self, "substeps", check_int("substeps", self.substeps, 1, 64))
-        object.__setattr__(self, "cutoff", InitialStateSpec(filter_cutoff=self.cutoff).filter_cutoff)
-        if not isinstance(self.smooth, bool):
-            raise ParameterError(f"smooth = {self.smooth!r} must be a bool")
+        spec = InitialStateSpec(filter_cutoff=self.cutoff, filter_speed_tolerance=self.speed_tolerance)
+        object.__setattr__(self, "cutoff", spec.filter_cutoff)
+        object.__setattr__(self, "speed_tolerance", spec.filter_speed_tolerance)
+        for name in ("smooth", "trigonometric_loads"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(f"{name} = {getattr(self, name)!r} must be a bool")
 
     @property
     def settings(self) -> ControllerSettings:
@@ -109,21 +125,28 @@ class FloorCase:
         return ControllerSettings(delta=(self.delta,) * 3, l=(self.l,) * 3)
 
 
-def experiment_plant(base: PlateModel, loads: str = "stations", N: int = 3, substeps: int = 1) -> PlateModel:
+def experiment_plant(base: PlateModel, loads: str = "stations", N: int = 3, substeps: int = 1,
+                     trigonometric_loads: bool | None = None) -> PlateModel:
     """A copy of ``base`` whose loads reach only part of the plate, or with finer internal steps.
 
     The modes are exactly decoupled, so zeroing a mode's input gain removes exactly what the
     loads put on it and leaves every other coordinate's forcing unchanged. Only the gains and
-    ``dt_max`` change; the measurement uses it, the plant does not offer it.
+    ``dt_max`` change; the measurement uses it, the plant does not offer it. A
+    ``trigonometric_loads`` other than the base's rebuilds the plate with it.
     """
     if loads not in LOAD_PATHS:
         raise ParameterError(f"loads = {loads!r}: use one of {', '.join(LOAD_PATHS)}")
+    if trigonometric_loads is not None and trigonometric_loads != base.trigonometric_loads:
+        base = PlateModel(base.params, base.grid, damping=base.damping, dt_max=base.dt_max, blocks=base.blocks,
+                          load_bandwidth=base.load_bandwidth, trigonometric_loads=trigonometric_loads)
     out = copy.copy(base)
     keep = np.ones(base._lam.shape, bool)
     if loads in ("controlled-blocks", "controlled-resolved"):
         keep &= (base.blocks <= N)[:, None]
     if loads in ("resolved-modes", "controlled-resolved"):
         keep &= base.resolved_modes(IC_FILTER_CUTOFF)
+    if loads == "speed-resolved":
+        keep &= base.speed_resolved_modes()
     out._gain = np.where(keep[..., None], base._gain, 0.0)
     out.dt_max = base.dt_max / check_int("substeps", substeps, 1, 64)
     out._step_cache = {}
@@ -137,8 +160,8 @@ def run_case(case: FloorCase, base: PlateModel) -> dict:
     ``state`` and its ``free`` part: the initial state carried to the stop without loads. The
     plant is linear, so ``state - free`` is exactly what the loads put there.
     """
-    plant = experiment_plant(base, case.loads, case.settings.N, case.substeps)
-    start = plant.initial_state(ic_filter=case.cutoff, smooth=case.smooth)
+    plant = experiment_plant(base, case.loads, case.settings.N, case.substeps, case.trigonometric_loads)
+    start = plant.initial_state(ic_filter=case.cutoff, smooth=case.smooth, filter_speed_tolerance=case.speed_tolerance)
     run = run_inprocess(settings=case.settings, stop=case.stop, step=case.step, plant=plant,
                         state=start, record_every=round(2.0 / case.step), record_final=True)
     free = plant.advance(start, case.step, round(case.stop / case.step))
@@ -174,14 +197,7 @@ def _block_columns(model: PlateModel, b: int) -> tuple[np.ndarray, np.ndarray]:
 
 def mode_families(model: PlateModel, b: int) -> np.ndarray:
     """0, 1, 2 for the field (w, alpha, beta) that carries most of each mode's kinetic norm in block b."""
-    n1, Mx, p = model._n1, model.xel.M, model.params
-    re, im = _block_columns(model, b)
-    ke = np.zeros((3, re.shape[1]))
-    for f, m_f in enumerate((p.a, p.mu1, p.mu2)):
-        for X in (re, im):
-            q = X[f * n1 : (f + 1) * n1]
-            ke[f] += m_f * np.einsum("im,ij,jm->m", q, Mx, q)
-    return np.argmax(ke, axis=0)
+    return model.mode_families[b]
 
 
 def branch_dispersion(model: PlateModel, b: int) -> tuple[np.ndarray, np.ndarray]:
@@ -236,12 +252,9 @@ def edge_participation(model: PlateModel, b: int) -> np.ndarray:
 def timoshenko_branches(kx: float, n: int, params: PlateParameters) -> tuple[np.ndarray, np.ndarray]:
     """Frequencies and dominant fields of the continuum's three branches at wavenumber ``kx``.
 
-    Plane waves ``(W, A, B) exp(i kx x)`` of spanwise mode n (``k = n pi/L``: w, alpha ~ sin(k y),
-    beta ~ cos(k y)) in the undamped equations of ``docs/model.md`` section 1 (theta = xi = 0):
-    ``omega^2`` are the eigenvalues of the Hermitian stiffness of the energy density
-    ``b|i kx W - A|^2 + b|k W - B|^2 + kx^2 |A|^2 + k^2 |B|^2 + |k A + i kx B|^2`` (``b = a/eps``)
-    against the mass ``diag(a, mu1, mu2)``. At large kx the speeds tend to 1/sqrt(eps),
-    1/sqrt(mu1) and 1/sqrt(mu2).
+    :func:`fmu_plate.resolved_modes.timoshenko_branches` for spanwise mode n (``k = n pi/L``:
+    w, alpha ~ sin(k y), beta ~ cos(k y)) of the continuum in y. At large kx the speeds tend
+    to 1/sqrt(eps), 1/sqrt(mu1) and 1/sqrt(mu2).
 
     Returns
     -------
@@ -251,30 +264,19 @@ def timoshenko_branches(kx: float, n: int, params: PlateParameters) -> tuple[np.
         0, 1, 2 for the field (w, alpha, beta) with the largest kinetic share of each branch.
     """
     k = n * math.pi / params.L
-    bk = params.kGh
-    rows = [(bk, np.array([1j * kx, -1.0, 0.0])), (bk, np.array([k, 0.0, -1.0])),
-            (1.0, np.array([0.0, 1j * kx, 0.0])), (1.0, np.array([0.0, 0.0, k])),
-            (1.0, np.array([0.0, k, 1j * kx]))]
-    K = sum(c * np.outer(r.conj(), r) for c, r in rows)
-    m = np.array([params.a, params.mu1, params.mu2])
-    s = 1.0 / np.sqrt(m)
-    w2, U = np.linalg.eigh(s[:, None] * K * s[None, :])
-    return np.sqrt(np.maximum(w2, 0.0)), np.argmax(np.abs(U) ** 2, axis=0)
+    omega, share = resolved_modes.timoshenko_branches(np.asarray(kx, dtype=float), params, k * k, k)
+    return omega, np.argmax(share, axis=-2)
 
 
 def continuum_group_velocity(kx: float, n: int, family: int, params: PlateParameters) -> tuple[float, float]:
-    """``(omega, d omega/d kx)`` of the continuum branch dominated by ``family`` at ``kx``.
+    """``(omega, d omega/d kx)`` of the continuum branch dominated by ``family`` at ``kx``, spanwise mode n.
 
-    Central difference with step 1e-4 (kx + 1): the branches are smooth, so its error is
-    about 1e-8 relative.
+    :func:`fmu_plate.resolved_modes.continuum_group_velocity` with the continuum's ``k = n pi/L``.
     """
-    def branch(k: float) -> float:
-        om, fam = timoshenko_branches(k, n, params)
-        hit = np.flatnonzero(fam == family)
-        return float(om[hit[0]] if hit.size else om[family])
-
-    dk = 1e-4 * (abs(kx) + 1.0)
-    return branch(kx), (branch(kx + dk) - branch(kx - dk)) / (2.0 * dk)
+    k = n * math.pi / params.L
+    om, vg = resolved_modes.continuum_group_velocity(np.asarray(kx, dtype=float), np.asarray(family), params,
+                                                    k * k, k)
+    return float(om), float(vg)
 
 
 # --------------------------------------------------------------------------- where the energy sits
@@ -407,10 +409,12 @@ def fmu_energy(case: FloorCase, fmu_dir: str) -> float:
 
     if (case.loads, case.substeps, case.cutoff, case.smooth) != ("stations", 1, IC_FILTER_CUTOFF, False):
         raise ParameterError("only the plant as built from its default initial state runs as an FMU")
+    plate = {"ic_filter_speed_tolerance": min(case.speed_tolerance, 1e9),
+             "trigonometric_loads": case.trigonometric_loads}
     d = Path(fmu_dir)
     ctrl = {**{f"delta{i}": case.delta for i in (1, 2, 3)}, **{f"l{i}": case.l for i in (1, 2, 3)}}
     res = run_cosimulation(d / "ElasticPlate.fmu", d / "PlateController.fmu", stop=case.stop, step=case.step,
-                           controller_start_values=ctrl, record=["energy"],
+                           plant_start_values=plate, controller_start_values=ctrl, record=["energy"],
                            record_every=round(case.stop / case.step), progress=False)
     return float(res["energy"][-1])
 
@@ -420,8 +424,16 @@ def fmu_energy(case: FloorCase, fmu_dir: str) -> float:
 #: as built. Each one tests one cause: (c) the step's phase error, (a) the acoustic branch's
 #: dispersive top that the default filter keeps, (b) the loads' content beyond the controlled
 #: blocks (station interpolation) and on the outlier branches.
+#: The first four runs compare the remedies of issue 21 (section 9): the plant before it (the
+#: wavenumber filter, piecewise-linear station loads), each remedy alone, and the speed rule
+#: applied to the loads as well.
+BEFORE = {"speed_tolerance": math.inf, "trigonometric_loads": False}
 EXPERIMENTS: tuple[tuple[str, dict], ...] = (
     ("plant as built", {}),
+    ("before issue 21", BEFORE),
+    ("speed filter, linear loads", {"trigonometric_loads": False}),
+    ("trigonometric loads, wavenumber filter", {"speed_tolerance": math.inf}),
+    ("speed filter, loads on speed-resolved modes", {"loads": "speed-resolved"}),
     ("(c) 4 plant sub-steps per step", {"substeps": 4}),
     ("(a) initial filter at 0.5 pi N", {"cutoff": 0.5}),
     ("(b) loads on blocks 0..N only", {"loads": "controlled-blocks"}),

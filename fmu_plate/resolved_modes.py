@@ -1,0 +1,171 @@
+"""Which of the plate's eigenmodes the grid resolves: the speed rule of the initial-state filter.
+
+A grid resolves a mode when it carries it at the plate's speed. The rule compares each
+eigenmode's discrete group velocity with the continuum Timoshenko dispersion relation of the
+same spanwise index (``docs/plate_initial_state.md`` section 9):
+
+- each mode belongs to the family (w, alpha, beta) that carries most of its kinetic norm
+  (:func:`kinetic_family`);
+- between free (natural) edges the m-th mode of a family in the order of its x-wavenumber
+  label has m half-waves, so it stands for ``kx = m pi`` (its rank, :func:`family_ranks`);
+- its discrete group velocity is ``d omega / d kx`` along the ranks of its family, the
+  continuum's is that of the branch its family dominates at the same ``kx``
+  (:func:`timoshenko_branches`, with the block's own y symbols, so that only the x
+  discretization is judged);
+- a family is resolved up to, not including, the first rank ``m >= FIRST_RANK`` whose speed
+  error exceeds ``tolerance`` times the family's wave speed; every higher rank is not.
+
+On the default grid (quartic elements, ``nx = 8``) the first rank off by more than 1 % is 11 in
+every family of blocks 0..3 (``kx = 0.34 pi N``); the last two acoustic modes of each family,
+which hold most of the closed loop's floor, are 21 to 39 % fast. ``tolerance = inf`` accepts
+every speed, so only the wavenumber cutoff remains: the filter of before this rule.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fmu_common.parameters import ParameterError, PlateParameters
+
+__all__ = ["SPEED_TOLERANCE", "FIRST_RANK", "check_speed_tolerance", "wave_speeds", "kinetic_family",
+           "timoshenko_branches", "continuum_group_velocity", "family_ranks", "speed_errors", "speed_resolved"]
+
+#: Default tolerance on a kept mode's group velocity, as a fraction of its family's wave speed.
+#: Measured (``docs/plate_initial_state.md`` section 9): from the filtered paper state it lowers
+#: the closed loop's E(10)/E(0) from 3.2e-6 to 1.2e-6 (delta = 1) through both FMUs.
+SPEED_TOLERANCE = 0.01
+#: Lowest rank that the rule judges. Rank 0's difference is one-sided against a continuum slope
+#: of 0 at kx = 0, and rank 1's central difference includes it; neither is a dispersion error
+#: (both grids, nx = 8 and 16, agree on these frequencies to 6e-7, section 2).
+FIRST_RANK = 2
+
+
+def check_speed_tolerance(value: float) -> float:
+    """``value`` as a float if > 0 (``inf`` accepts every speed); else ParameterError."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"ic_filter_speed_tolerance = {value!r} must be a number") from None
+    if math.isnan(v) or not v > 0.0:
+        raise ParameterError(f"ic_filter_speed_tolerance = {value!r} must be > 0 (a fraction of the wave "
+                             "speed; inf keeps every speed)")
+    return v
+
+
+def wave_speeds(params: PlateParameters) -> np.ndarray:
+    """The families' wave speeds ``1/sqrt(eps), 1/sqrt(mu1), 1/sqrt(mu2)`` (w, alpha, beta)."""
+    return np.array([math.sqrt(params.kGh / params.a), 1.0 / math.sqrt(params.mu1), 1.0 / math.sqrt(params.mu2)])
+
+
+def kinetic_family(Q: np.ndarray, Mx: np.ndarray, inertia: tuple[float, ...]) -> np.ndarray:
+    """Per column of the position part ``Q`` (fields stacked), the field with the largest kinetic norm.
+
+    Returns 0, 1, 2 for w, alpha, beta; a block with fewer fields holds the last ones
+    (beta alone: every mode is 2).
+    """
+    n1 = Mx.shape[0]
+    n_fields = Q.shape[0] // n1
+    ke = np.stack([m_f * np.einsum("im,ij,jm->m", Q[f * n1:(f + 1) * n1].conj(), Mx, Q[f * n1:(f + 1) * n1]).real
+                   for f, m_f in enumerate(inertia[3 - n_fields:])])
+    return np.argmax(ke, axis=0) + (3 - n_fields)
+
+
+def timoshenko_branches(kx: np.ndarray, params: PlateParameters, ky2: float, ky: float
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Frequencies of the continuum's three branches and their kinetic shares per field.
+
+    Plane waves ``(W, A, B) exp(i kx x)`` in the undamped equations of ``docs/model.md``
+    section 1 (theta = xi = 0) with w, alpha ~ sin(k y) and beta ~ cos(k y): ``omega^2`` are
+    the eigenvalues of the Hermitian stiffness of the energy density ``b|i kx W - A|^2 +
+    b|k W - B|^2 + kx^2 |A|^2 + k^2 |B|^2 + |k A + i kx B|^2`` (``b = a/eps``) against the mass
+    ``diag(a, mu1, mu2)``. ``ky2`` stands for ``k^2`` and ``ky`` for ``k``; the plate's Q1
+    y grid gives a block ``kappa/mu`` and ``sigma/mu`` instead (``docs/model.md`` section 6),
+    which then judges the x discretization alone.
+
+    Returns
+    -------
+    omega : ndarray (..., 3)
+        Ascending frequencies [rad/s].
+    share : ndarray (..., 3, 3)
+        ``share[..., f, j]``: field f's part of branch j's mass-normalized eigenvector.
+    """
+    kx = np.asarray(kx, dtype=float)
+    b = params.kGh
+    z = np.zeros_like(kx)
+    rows = [(b, (1j * kx, z - 1.0, z)), (b, (z + ky, z, z - 1.0)), (1.0, (z, 1j * kx, z)),
+            (1.0, (z, z, z + ky)), (1.0, (z, z + ky, 1j * kx))]
+    K = np.zeros(kx.shape + (3, 3), complex)
+    for c, r in rows:
+        r = np.stack(r, axis=-1)
+        K += c * r.conj()[..., :, None] * r[..., None, :]
+    K += np.diag([b, 1.0, 1.0]) * (ky2 - ky * ky)  # the y grid's k^2 against (its k)^2
+    s = 1.0 / np.sqrt([params.a, params.mu1, params.mu2])
+    w2, U = np.linalg.eigh(s[:, None] * K * s[None, :])
+    return np.sqrt(np.maximum(w2, 0.0)), np.abs(U) ** 2
+
+
+def continuum_group_velocity(kx: np.ndarray, family: np.ndarray, params: PlateParameters, ky2: float,
+                             ky: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(omega, d omega/d kx)`` of the continuum branch that ``family`` dominates at ``kx``.
+
+    The branch is the one whose eigenvector has the largest share in that field. Central
+    difference with step ``1e-4 (kx + 1)``: the branches are smooth, so its error is about
+    1e-8 relative.
+    """
+    kx = np.asarray(kx, dtype=float)
+    fam = np.asarray(family)
+
+    def branch(k: np.ndarray) -> np.ndarray:
+        om, share = timoshenko_branches(k, params, ky2, ky)
+        j = np.argmax(np.take_along_axis(share, fam[..., None, None], axis=-2)[..., 0, :], axis=-1)
+        return np.take_along_axis(om, j[..., None], axis=-1)[..., 0]
+
+    dk = 1e-4 * (np.abs(kx) + 1.0)
+    return branch(kx), (branch(kx + dk) - branch(kx - dk)) / (2.0 * dk)
+
+
+def family_ranks(label: np.ndarray, family: np.ndarray) -> np.ndarray:
+    """Rank of each mode within its family, in the order of the x-wavenumber ``label``."""
+    rank = np.zeros(label.size, int)
+    for f in np.unique(family):
+        idx = np.flatnonzero(family == f)
+        rank[idx[np.argsort(label[idx], kind="stable")]] = np.arange(idx.size)
+    return rank
+
+
+def speed_errors(omega: np.ndarray, label: np.ndarray, family: np.ndarray, params: PlateParameters,
+                 ky2: float, ky: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per mode of one block: its rank and ``|vg - vg_continuum|`` over its family's wave speed.
+
+    ``omega`` [rad/s], ``label`` (the x-wavenumber label) and ``family`` are the block's
+    modes. The discrete group velocity is ``numpy.gradient`` of omega along the ranks of the
+    family (``kx = rank pi``).
+    """
+    rank = family_ranks(label, family)
+    vg = np.zeros(omega.size)
+    for f in np.unique(family):
+        idx = np.flatnonzero(family == f)
+        idx = idx[np.argsort(rank[idx])]
+        if idx.size >= 2:
+            vg[idx] = np.gradient(omega[idx], math.pi * rank[idx])
+    _, vg_c = continuum_group_velocity(math.pi * rank, family, params, ky2, ky)
+    return rank, np.abs(vg - vg_c) / wave_speeds(params)[family]
+
+
+def speed_resolved(omega: np.ndarray, label: np.ndarray, family: np.ndarray, params: PlateParameters,
+                   ky2: float, ky: float, tolerance: float = SPEED_TOLERANCE) -> np.ndarray:
+    """Mask of the modes of one block that the grid carries at the continuum's speed.
+
+    A family is resolved below its first rank ``>= FIRST_RANK`` with a speed error
+    (:func:`speed_errors`) above ``tolerance``; from that rank on it is not.
+    """
+    tolerance = check_speed_tolerance(tolerance)
+    rank, err = speed_errors(omega, label, family, params, ky2, ky)
+    keep = np.ones(omega.size, bool)
+    for f in np.unique(family):
+        in_f = family == f
+        bad = rank[in_f & (rank >= FIRST_RANK) & (err > tolerance)]
+        if bad.size:
+            keep[in_f & (rank >= bad.min())] = False
+    return keep
