@@ -87,10 +87,10 @@ REAL_PARAMETERS: dict[str, tuple[float, str]] = {
                                   "eigenmodes that the grid carries at the wrong speed: per spanwise mode and "
                                   "field, every mode from the first x-wavenumber rank whose discrete group "
                                   "velocity is off the continuum Timoshenko plate's by more than this fraction "
-                                  "of the wave speed (rank 11 of 32 on the default grid). The closed loop "
-                                  "otherwise keeps a floor near 3e-6 E(0) on them and on the outlier modes the "
-                                  "loads excite while removing them (docs/plate_initial_state.md, section 9); "
-                                  "1e9 keeps every speed, the filter before issue 21 (fraction, > 0)"),
+                                  "of the wave speed (from rank 11 of ranks 0..32 on the default grid). Those modes "
+                                  "are 1 to 39 % off; kept, they hold the closed loop near 2.6e-6 E(0) at t = 10 "
+                                  "instead of 5.2e-7 (delta = 1, docs/plate_initial_state.md, section 9); "
+                                  "1e9 keeps every speed, leaving the wavenumber cutoff alone (fraction, > 0)"),
 }
 
 #: Integer grid parameters: name -> (default, description).
@@ -118,7 +118,7 @@ BOOLEAN_PARAMETERS: dict[str, tuple[bool, str]] = {
     "trigonometric_loads": (TRIGONOMETRIC_LOADS, "spread the station loads over y as the trigonometric sum "
                             "the stations represent (sines n = 1..Ns-2 for U1, U2, cosines n = 0..Ns-1 for "
                             "U3), so that a load pattern of spanwise mode n loads that mode only; false "
-                            "interpolates piecewise linearly between the stations, as before issue 21, "
+                            "interpolates piecewise linearly between the stations, "
                             "which also loads the aliases 2(Ns-1) -+ n that the stations sample as mode n "
                             "(docs/plate_initial_state.md, sections 8.3 and 9) (Boolean)"),
 }

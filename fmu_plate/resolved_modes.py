@@ -32,8 +32,10 @@ __all__ = ["SPEED_TOLERANCE", "FIRST_RANK", "check_speed_tolerance", "wave_speed
            "timoshenko_branches", "continuum_group_velocity", "family_ranks", "speed_errors", "speed_resolved"]
 
 #: Default tolerance on a kept mode's group velocity, as a fraction of its family's wave speed.
-#: Measured (``docs/plate_initial_state.md`` section 9): from the filtered paper state it lowers
-#: the closed loop's E(10)/E(0) from 3.2e-6 to 1.2e-6 (delta = 1) through both FMUs.
+#: Measured through both FMUs (``docs/plate_initial_state.md`` sections 9.1 and 9.3; filtered paper
+#: state, delta = 1, l = 20, 10 s at 1 ms): it lowers the closed loop's E(10)/E(0) from 3.15e-6 to
+#: 7.21e-7 with the piecewise-linear station loads, and from 2.64e-6 to 5.15e-7 with the
+#: trigonometric ones (the default); of the tolerances 0.003 to 0.2 tried, 0.01 gives the lowest.
 SPEED_TOLERANCE = 0.01
 #: Lowest rank that the rule judges. Rank 0's difference is one-sided against a continuum slope
 #: of 0 at kx = 0, and rank 1's central difference includes it; neither is a dispersion error

@@ -10,13 +10,15 @@ interpolants:
   halved). A sampled sine or cosine on the uniform nodes is exactly one transform vector of
   the Q1 y matrices (``docs/model.md`` section 6), so a station pattern of mode n loads
   block n only: the controller's modes 0..N reach exactly blocks 0..N, with no alias;
-- **linear**: piecewise linear between the stations, as before issue 21. Its interpolation
+- **linear**: piecewise linear between the stations (the plate's interpolant before this module). Its interpolation
   error lands on the alias blocks ``2 (Ns - 1) -+ n`` (71 and 73 for n = 1 on the default
   grid), 4e-8 to 3.3e-6 of the squared load for n = 1..3, which the stations sample as mode n
   (``docs/plate_initial_state.md`` section 8.3).
 
-Measured (``docs/plate_initial_state.md`` section 9): with the trigonometric loads the closed
-loop from the filtered paper state reaches E(10)/E(0) = 3.5e-7 at delta = 1 instead of 7.2e-7.
+Measured through both FMUs (``docs/plate_initial_state.md`` section 9.3; filtered paper state,
+delta = 1, l = 20, 10 s at 1 ms): with the trigonometric loads the closed loop reaches
+E(10)/E(0) = 5.15e-7 instead of 7.21e-7 (with the speed rule of the initial-state filter, the
+default), and 2.64e-6 instead of 3.15e-6 with the wavenumber cutoff alone.
 """
 from __future__ import annotations
 
