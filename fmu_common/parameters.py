@@ -18,7 +18,7 @@ from dataclasses import dataclass, fields
 from typing import Callable
 
 __all__ = ["PlateParameters", "PhysicalPlate", "ParameterError", "check_finite", "check_int", "check_mode",
-           "check_nonnegative", "check_positive"]
+           "check_nonnegative", "check_positive", "check_positive_or_inf"]
 
 
 class ParameterError(ValueError):
@@ -65,6 +65,20 @@ def check_positive(name: str, value: object, why: str = "") -> float:
     v = check_finite(name, value)
     if v <= 0.0:
         raise ParameterError(f"{name} = {v!r} must be > 0" + (f": {why}" if why else ""))
+    return v
+
+
+def check_positive_or_inf(name: str, value: object, unit: str, inf_means: str) -> float:
+    """``float(value)`` if it is a number > 0, ``inf`` included; else a ParameterError naming it.
+
+    ``unit`` follows the number in the messages, ``inf_means`` says what ``inf`` selects.
+    """
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} = {value!r} must be a number ({unit})") from None
+    if math.isnan(v) or not v > 0.0:
+        raise ParameterError(f"{name} = {value!r} must be > 0 {unit} (inf {inf_means})")
     return v
 
 

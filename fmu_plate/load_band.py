@@ -19,11 +19,9 @@ of the eigenmodes lie above the band, at ``nx = 16`` 12.9 % and at ``nx = 32`` 3
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from fmu_common.parameters import ParameterError
+from fmu_common.parameters import check_positive_or_inf
 
 __all__ = ["LOAD_BANDWIDTH", "check_load_bandwidth", "driven_modes"]
 
@@ -35,13 +33,7 @@ LOAD_BANDWIDTH = 300.0
 
 def check_load_bandwidth(value: float) -> float:
     """``value`` as a float, if positive (``inf``: every mode is driven); else ParameterError."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"load_bandwidth = {value!r} must be a number (rad/s)") from None
-    if math.isnan(v) or not v > 0.0:
-        raise ParameterError(f"load_bandwidth = {value!r} must be > 0 rad/s (inf drives every mode)")
-    return v
+    return check_positive_or_inf("load_bandwidth", value, "rad/s", "drives every mode")
 
 
 def driven_modes(lam: np.ndarray, bandwidth: float) -> np.ndarray:

@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from fmu_common.parameters import ParameterError, PlateParameters
+from fmu_common.parameters import PlateParameters, check_positive_or_inf
 
 __all__ = ["SPEED_TOLERANCE", "FIRST_RANK", "check_speed_tolerance", "wave_speeds", "kinetic_family",
            "timoshenko_branches", "continuum_group_velocity", "family_ranks", "speed_errors", "speed_resolved"]
@@ -45,14 +45,8 @@ FIRST_RANK = 2
 
 def check_speed_tolerance(value: float) -> float:
     """``value`` as a float if > 0 (``inf`` accepts every speed); else ParameterError."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"ic_filter_speed_tolerance = {value!r} must be a number") from None
-    if math.isnan(v) or not v > 0.0:
-        raise ParameterError(f"ic_filter_speed_tolerance = {value!r} must be > 0 (a fraction of the wave "
-                             "speed; inf keeps every speed)")
-    return v
+    return check_positive_or_inf("ic_filter_speed_tolerance", value, "times the wave speed",
+                                 "keeps every speed")
 
 
 def wave_speeds(params: PlateParameters) -> np.ndarray:
