@@ -68,7 +68,8 @@ import scipy.sparse as sp
 
 from .load_band import LOAD_BANDWIDTH, check_load_bandwidth, driven_modes
 from .station_loads import TRIGONOMETRIC_LOADS, station_interpolation
-from .resolved_modes import SPEED_TOLERANCE, check_speed_tolerance, kinetic_family, speed_resolved
+from .resolved_modes import (SPEED_TOLERANCE, check_speed_tolerance, first_unresolved_ranks, kinetic_family,
+                             speed_resolved)
 from .initial import InitialStateSpec, ModalInitialValues, paper_initial_fields, smooth_initial_fields
 from fmu_common.blas import blas_single, single_threaded_blas
 from fmu_common.host_steps import same_step, substeps
@@ -758,6 +759,7 @@ class PlateModel:
         n1 = g.nx_nodes
         self._n1, self._N = n1, 3 * n1  # padded block layout: [w, alpha, beta] on the x nodes
         decomp = [self._decompose_block(int(k)) for k in self.blocks]
+        self._conservative = [self._conservative_modes(int(k)) for k in self.blocks]
         mu, kap, sig = (s[self.blocks] for s in _y_symbols(g.ny, p.L))
         self._store_modes(decomp, mu, kap)
         self._build_transforms(mu, sig)
@@ -811,6 +813,19 @@ class PlateModel:
         p = self.params
         family = kinetic_family(V[:n, keep], self.xel.M, (p.a, p.mu1, p.mu2))
         return n, rows, lam[keep], V[:, keep] * wgt, Vinv[keep], gain, M, Kc, kx, family
+
+    def _conservative_modes(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(omega, kx, family)`` of x-block ``k`` without flow and damping (theta = xi = damping = 0).
+
+        The strain-energy matrix ``Kc`` against the mass ``M`` (symmetric, so ``eigh``): the
+        modes the speed rule judges against the no-flow continuum (:meth:`speed_resolved_modes`).
+        """
+        M, _, _, Kc, _ = self.block_matrices(k)
+        n = M.shape[0]
+        w2, Q = sla.eigh(Kc, M)
+        p = self.params
+        return (np.sqrt(np.maximum(w2, 0.0)), self._mode_wavenumbers(Q, n // self._n1),
+                kinetic_family(Q, self.xel.M, (p.a, p.mu1, p.mu2)))
 
     def _block_grams(self, n: int, rows: np.ndarray, M: np.ndarray, Kc: np.ndarray,
                      mu: float, kap: float) -> tuple[sp.csr_matrix, sp.csr_matrix]:
@@ -970,16 +985,23 @@ class PlateModel:
     def speed_resolved_modes(self, tolerance: float = SPEED_TOLERANCE) -> np.ndarray:
         """Mask ``(n_blocks, n_modes)`` of the modes the grid carries at the continuum's speed.
 
-        :func:`fmu_plate.resolved_modes.speed_resolved` per block, with the block's Q1 y
-        symbols (``docs/plate_initial_state.md`` section 9); ``inf`` keeps every mode.
+        The first unresolved rank of each block and family is judged on the block's modes
+        without flow and damping (:meth:`_conservative_modes`, with the block's Q1 y symbols,
+        :func:`fmu_plate.resolved_modes.first_unresolved_ranks`) and applied to this plate's
+        modes by rank (:func:`fmu_plate.resolved_modes.speed_resolved`): flow and damping do
+        not change which ranks are kept (``docs/plate_initial_state.md`` section 9.1). ``inf``
+        keeps every mode.
         """
         tolerance = check_speed_tolerance(tolerance)
         mask = np.zeros(self._lam.shape, bool)
         mu, kap, sig = (s[self.blocks] for s in _y_symbols(self.grid.ny, self.params.L))
         for b, m in enumerate(self._n_modes):
-            mask[b, :m] = True if math.isinf(tolerance) else speed_resolved(
-                np.abs(self._lam[b, :m].imag), self._kx[b, :m], self._family[b, :m], self.params,
-                kap[b] / mu[b], sig[b] / mu[b], tolerance)
+            if math.isinf(tolerance):
+                mask[b, :m] = True
+                continue
+            omega, kx, family = self._conservative[b]
+            first = first_unresolved_ranks(omega, kx, family, self.params, kap[b] / mu[b], sig[b] / mu[b], tolerance)
+            mask[b, :m] = speed_resolved(self._kx[b, :m], self._family[b, :m], first)
         return mask
 
     @property

@@ -29,7 +29,8 @@ import numpy as np
 from fmu_common.parameters import PlateParameters, check_positive_or_inf
 
 __all__ = ["SPEED_TOLERANCE", "FIRST_RANK", "check_speed_tolerance", "wave_speeds", "kinetic_family",
-           "timoshenko_branches", "continuum_group_velocity", "family_ranks", "speed_errors", "speed_resolved"]
+           "timoshenko_branches", "continuum_group_velocity", "family_ranks", "speed_errors",
+           "first_unresolved_ranks", "speed_resolved"]
 
 #: Default tolerance on a kept mode's group velocity, as a fraction of its family's wave speed.
 #: Measured through both FMUs (``docs/plate_initial_state.md`` sections 9.1 and 9.3; filtered paper
@@ -149,19 +150,32 @@ def speed_errors(omega: np.ndarray, label: np.ndarray, family: np.ndarray, param
     return rank, np.abs(vg - vg_c) / wave_speeds(params)[family]
 
 
-def speed_resolved(omega: np.ndarray, label: np.ndarray, family: np.ndarray, params: PlateParameters,
-                   ky2: float, ky: float, tolerance: float = SPEED_TOLERANCE) -> np.ndarray:
-    """Mask of the modes of one block that the grid carries at the continuum's speed.
+def first_unresolved_ranks(omega: np.ndarray, label: np.ndarray, family: np.ndarray, params: PlateParameters,
+                           ky2: float, ky: float, tolerance: float = SPEED_TOLERANCE) -> np.ndarray:
+    """Per family (w, alpha, beta), the first rank ``>= FIRST_RANK`` whose speed error
+    (:func:`speed_errors`) exceeds ``tolerance``; a family with none, or absent, gets a rank
+    above every mode's.
 
-    A family is resolved below its first rank ``>= FIRST_RANK`` with a speed error
-    (:func:`speed_errors`) above ``tolerance``; from that rank on it is not.
+    ``omega``, ``label`` and ``family`` are the modes of one block of the conservative plate
+    (theta = xi = damping = 0): the continuum they are judged against has no flow.
     """
     tolerance = check_speed_tolerance(tolerance)
     rank, err = speed_errors(omega, label, family, params, ky2, ky)
-    keep = np.ones(omega.size, bool)
+    first = np.full(3, omega.size + 1)
     for f in np.unique(family):
-        in_f = family == f
-        bad = rank[in_f & (rank >= FIRST_RANK) & (err > tolerance)]
+        bad = rank[(family == f) & (rank >= FIRST_RANK) & (err > tolerance)]
         if bad.size:
-            keep[in_f & (rank >= bad.min())] = False
-    return keep
+            first[f] = bad.min()
+    return first
+
+
+def speed_resolved(label: np.ndarray, family: np.ndarray, first_unresolved: np.ndarray) -> np.ndarray:
+    """Mask of the modes of one block below their family's first unresolved rank.
+
+    ``first_unresolved`` comes from :func:`first_unresolved_ranks` on the conservative plate of
+    the same grid. The ranks of the block's own modes (:func:`family_ranks`) are used, so with
+    flow or damping, whose eigenvalues the no-flow continuum does not describe, the rule keeps
+    the same ranks as without: the x grid, not the flow, decides what it resolves
+    (``docs/plate_initial_state.md`` section 9.1).
+    """
+    return family_ranks(label, family) < np.asarray(first_unresolved)[family]

@@ -23,6 +23,7 @@ from fmu_plate.resolved_modes import (
     wave_speeds,
 )
 from fmu_plate.station_loads import station_interpolation
+from plate_studies.studies import flow_parameters
 
 PAPER = PlateParameters()
 
@@ -76,6 +77,18 @@ def test_speed_rule_cuts_at_the_same_wavenumber_on_every_grid(low_blocks):
         model = low_blocks[nx]
         assert _first_unresolved_rank(model, model.speed_resolved_modes()) == {first}
         assert first >= FIRST_RANK
+
+
+@pytest.mark.parametrize("U", [200.0, 300.0])
+def test_flow_does_not_change_the_ranks_the_rule_keeps(low_blocks, U):
+    # The rule is judged on the conservative plate of the same grid (docs/plate_initial_state.md
+    # section 9.1). Judged against the no-flow continuum at U = 300 m/s (xi = 5.0) it kept 17 of
+    # the 33 modes per block and removed 87 % of the smooth state's Omega_a, the flutter content.
+    flow = PlateModel(flow_parameters(U), PlateGrid(nx=8), blocks=[0, 1, 2, 3])  # the flutter study's plate
+    assert _first_unresolved_rank(flow, flow.speed_resolved_modes()) == {11}
+    assert flow.speed_resolved_modes().sum(axis=1).tolist() == low_blocks[8].speed_resolved_modes().sum(axis=1).tolist()
+    kept = flow.energy(flow.initial_state(smooth=True)) / flow.energy(flow.initial_state(smooth=True, filter_speed_tolerance=math.inf))
+    assert_allclose(kept, 1.0, atol=0.02)  # the smooth state is resolved content: the rule removes < 2 %
 
 
 def test_infinite_tolerance_is_the_wavenumber_filter(low_blocks):
