@@ -86,8 +86,9 @@ REAL_PARAMETERS: dict[str, tuple[float, str]] = {
     "ic_filter_speed_tolerance": (_DEFAULT_IC.filter_speed_tolerance, "with ic_filter, also remove from the initial state the "
                                   "eigenmodes that the grid carries at the wrong speed: per spanwise mode and "
                                   "field, every mode from the first x-wavenumber rank whose discrete group "
-                                  "velocity is off the continuum Timoshenko plate's by more than this fraction "
-                                  "of the wave speed (from rank 11 of ranks 0..32 on the default grid). Those modes "
+                                  "velocity, judged without flow and damping, is off the continuum Timoshenko "
+                                  "plate's by more than this fraction of the wave speed (from rank 11 of ranks "
+                                  "0..32 on the default grid, at every flow speed). Those modes "
                                   "are 1 to 39 % off; kept, they hold the closed loop near 2.6e-6 E(0) at t = 10 "
                                   "instead of 5.2e-7 (delta = 1, docs/plate_initial_state.md, section 9); "
                                   "1e9 keeps every speed, leaving the wavenumber cutoff alone (fraction, > 0)"),
