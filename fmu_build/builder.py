@@ -2,8 +2,8 @@
 
 Usage::
 
-    python build_fmus.py [--out DIR] [--stations NS] [--field-rows NXF] [--force]
-    python -m fmu_build [--out DIR] [--stations NS] [--field-rows NXF] [--force]
+    python build_fmus.py [--out DIR] [--stations NS] [--field-rows NXF] [--force] [--entry shim|pythonfmu]
+    python -m fmu_build [--out DIR] [--stations NS] [--field-rows NXF] [--force] [--entry shim|pythonfmu]
 
 (``build_fmus.py`` at the repository root is only this module's command line.)
 
@@ -26,13 +26,16 @@ pass :func:`fmpy.validation.validate_fmu` and the FMI 2.0 table of allowed
 (causality, variability, initial) combinations (:mod:`fmu_build.fmi_variables`, which
 validate_fmu does not check) with no problem, or the build fails.
 
-On Linux, when a C compiler (``gcc`` or ``cc``) is found, the FMU's entry library
-``binaries/linux64/<name>.so`` is the shim ``shim/fmi2_shim.c`` compiled here: it
-loads the libpython of the building interpreter (recorded at build time) with
-``RTLD_GLOBAL``, then pythonfmu's library, renamed ``<name>.pythonfmu.so``, and
+The entry library is chosen by one build option, ``entry`` (:data:`ENTRIES`). With
+``"shim"`` (the default) on Linux, when a C compiler (``gcc`` or ``cc``) and the
+building interpreter's ``Python.h`` are found, ``binaries/linux64/<name>.so`` is the
+shim ``shim/fmi2_shim.c`` compiled here: it loads the libpython of the building
+interpreter (recorded at build time) with ``RTLD_GLOBAL``, then the project's own FMI
+implementation ``shim/fmi2_python.c``, compiled beside it as ``<name>.python.so``, and
 forwards the FMI calls, with the status channel of :mod:`fmu_common.fmi_guard`
-(``docs/fmi_hardening.md``). Without a compiler the build keeps pythonfmu's
-library as the entry and says so on stderr; a host that is not Python then needs
+(``docs/fmi_hardening.md``, ``docs/speed.md``). With ``"pythonfmu"``, or without a
+compiler or the headers, the build keeps pythonfmu's library as the entry (and says
+so on stderr when it was not asked for); a host that is not Python then needs
 ``LD_PRELOAD``, and refusals are ``fmi2Fatal``.
 
 A build is skipped when ``DIR/<name>.fmu`` was built from the same inputs: the
@@ -70,6 +73,7 @@ __all__ = [
     "build",
     "build_fmu",
     "build_named",
+    "ENTRIES",
     "c_compiler",
     "fmus_or_build",
     "foreign_imports",
@@ -94,6 +98,11 @@ RUNTIME_MODULES: frozenset[str] = frozenset({"numpy", "scipy", "pythonfmu"})
 MODEL_OPTIONS: dict[str, bool] = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
 #: Source of the FMUs' entry library on Linux (see the module docstring).
 SHIM_SOURCE = REPO / "shim" / "fmi2_shim.c"
+#: Source of the FMI implementation on the Python C API that the shim loads.
+PYTHON_ENTRY_SOURCE = REPO / "shim" / "fmi2_python.c"
+#: Values of the ``entry`` build option: the project's library (with pythonfmu's as the
+#: fallback where it cannot be built) or pythonfmu's library.
+ENTRIES: tuple[str, ...] = ("shim", "pythonfmu")
 
 
 class BuildError(RuntimeError):
@@ -365,8 +374,28 @@ def libpython_paths() -> tuple[str, str]:
     return "", soname
 
 
-def compile_shim(identifier: str, dest: Path, compiler: str) -> Path:
-    """Compile :data:`SHIM_SOURCE` into ``dest/<identifier>.so`` for the FMU ``identifier``.
+def python_headers() -> str | None:
+    """The building interpreter's include folder when it has ``Python.h``, else None."""
+    include = sysconfig.get_config_var("INCLUDEPY") or ""
+    return include if os.path.isfile(os.path.join(include, "Python.h")) else None
+
+
+def _compile(compiler: str, source: Path, out: Path, flags: list[str]) -> None:
+    cmd = [compiler, "-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra",
+           *flags, "-o", str(out), str(source), "-ldl", "-lpthread"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise BuildError(f"compiling the FMU entry library {source.name} failed:\n{proc.stderr[-3000:]}")
+
+
+def compile_shim(identifier: str, dest: Path, compiler: str) -> tuple[Path, Path]:
+    """Compile the entry library of the FMU ``identifier`` into ``dest``.
+
+    Returns
+    -------
+    shim, inner : pathlib.Path
+        ``dest/<identifier>.so`` (:data:`SHIM_SOURCE`) and ``dest/<identifier>.python.so``
+        (:data:`PYTHON_ENTRY_SOURCE`, against the building interpreter's headers).
 
     Raises
     ------
@@ -374,31 +403,32 @@ def compile_shim(identifier: str, dest: Path, compiler: str) -> Path:
         When the compiler fails.
     """
     path, soname = libpython_paths()
-    out = dest / f"{identifier}.so"
-    cmd = [compiler, "-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra",
-           f'-DSHIM_INNER="{identifier}.pythonfmu.so"', f'-DSHIM_LIBPYTHON="{path}"',
-           f'-DSHIM_LIBPYTHON_SONAME="{soname}"', "-o", str(out), str(SHIM_SOURCE), "-ldl", "-lpthread"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise BuildError(f"compiling the FMU entry library failed:\n{proc.stderr[-3000:]}")
-    return out
+    shim, inner = dest / f"{identifier}.so", dest / f"{identifier}.python.so"
+    _compile(compiler, SHIM_SOURCE, shim, [f'-DSHIM_INNER="{inner.name}"', f'-DSHIM_LIBPYTHON="{path}"',
+                                           f'-DSHIM_LIBPYTHON_SONAME="{soname}"'])
+    _compile(compiler, PYTHON_ENTRY_SOURCE, inner, [f"-I{python_headers()}", f'-DENTRY_MODEL="{identifier}"'])
+    return shim, inner
 
 
-def _choose_entry(options: dict) -> str | None:
+def _choose_entry(options: dict, entry: str) -> str | None:
     """Record in ``options`` which entry library the FMU gets; return the C compiler, or None.
 
     The choice enters the input hash: a build with a compiler differs from one without.
     """
-    compiler = c_compiler() if SHIM_SOURCE.is_file() else None  # an install without the source tree
+    if entry not in ENTRIES:
+        raise BuildError(f"entry = {entry!r}: the entry library is one of {', '.join(ENTRIES)}")
+    sources = SHIM_SOURCE.is_file() and PYTHON_ENTRY_SOURCE.is_file()  # an install without the source tree
+    compiler = c_compiler() if entry == "shim" and sources and python_headers() else None
     options["entry"] = {"linux64": "shim" if compiler else "pythonfmu", "win64": "pythonfmu"}
     if compiler:
-        options["shim_sha256"] = hashlib.sha256(SHIM_SOURCE.read_bytes()).hexdigest()
+        options["shim_sha256"] = hashlib.sha256(SHIM_SOURCE.read_bytes() + PYTHON_ENTRY_SOURCE.read_bytes()).hexdigest()
         options["libpython"] = libpython_paths()[0]
     return compiler
 
 
-def _finish(raw_fmu: Path, target: Path, info: dict, shim: Path | None = None) -> None:
-    """Copy ``raw_fmu`` to ``target`` with the patched model description, build info and entry library."""
+def _finish(raw_fmu: Path, target: Path, info: dict, shim: tuple[Path, Path] | None = None) -> None:
+    """Copy ``raw_fmu`` to ``target`` with the patched model description, build info and entry library
+    (``shim``: the two libraries of :func:`compile_shim`, which replace pythonfmu's)."""
     tmp = target.with_name(f".{target.name}.part")
     entry_so = f"binaries/linux64/{info['model_identifier']}.so"
     with zipfile.ZipFile(raw_fmu) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
@@ -409,8 +439,8 @@ def _finish(raw_fmu: Path, target: Path, info: dict, shim: Path | None = None) -
             elif item.filename == f"resources/{BUILD_INFO}":
                 continue
             elif item.filename == entry_so and shim is not None:
-                dst.writestr(entry_so.replace(".so", ".pythonfmu.so"), data)
-                data = shim.read_bytes()
+                dst.writestr(entry_so.replace(".so", ".python.so"), shim[1].read_bytes())
+                data = shim[0].read_bytes()
             dst.writestr(item.filename, data)
         dst.writestr(f"resources/{BUILD_INFO}", json.dumps(info, indent=1, sort_keys=True))
     from fmpy.validation import validate_fmu
@@ -435,6 +465,7 @@ def build_fmu(
     packages: Sequence[str | Path] = PACKAGES,
     force: bool = False,
     quiet: bool = False,
+    entry: str = "shim",
 ) -> tuple[Path, bool]:
     """Build one FMU from a pythonfmu slave script, unless it is up to date.
 
@@ -455,6 +486,8 @@ def build_fmu(
         Rebuild even when the FMU is up to date.
     quiet : bool
         Print nothing.
+    entry : str
+        The entry library, one of :data:`ENTRIES` (see the module docstring).
 
     Returns
     -------
@@ -486,7 +519,7 @@ def build_fmu(
                          f"rely on (allowed at run time: the standard library, "
                          f"{', '.join(sorted(RUNTIME_MODULES))} and the bundled packages; guard an "
                          f"optional import with try/except ImportError):\n  " + "\n  ".join(foreign))
-    compiler = _choose_entry(options)
+    compiler = _choose_entry(options, entry)
     digest = input_hash(script, pkg_paths, options)
     if name is not None:
         target = out_dir / f"{name}.fmu"
@@ -523,13 +556,13 @@ def build_fmu(
         }
         shim = compile_shim(identifier, Path(tmp), compiler) if compiler else None
         _finish(built[0], target, info, shim)
-    _report_built(target, config, compiler, quiet)
+    _report_built(target, config, compiler, quiet, entry)
     return target, True
 
 
-def _report_built(target: Path, config: Any, compiler: str | None, quiet: bool) -> None:
-    if not compiler:  # said even when quiet: the FMU is not what a host without Python can load
-        print(f"NOTE: no C compiler found: {target.name} keeps pythonfmu's binary as its entry library; a host "
+def _report_built(target: Path, config: Any, compiler: str | None, quiet: bool, entry: str) -> None:
+    if not compiler and entry == "shim":  # said even when quiet: the FMU is not what a host without Python can load
+        print(f"NOTE: no C compiler found (or no Python.h): {target.name} keeps pythonfmu's binary as its entry library; a host "
               "that is not Python needs libpython in LD_PRELOAD, and refusals are fmi2Fatal "
               "(docs/fmi_hardening.md)", file=sys.stderr)
     if not quiet:
@@ -544,6 +577,7 @@ def build(
     force: bool = False,
     *,
     quiet: bool = False,
+    entry: str = "shim",
 ) -> dict[str, Path]:
     """Build the project's FMUs (``ElasticPlate``, ``PlateController``) into ``out_dir``.
 
@@ -559,6 +593,8 @@ def build(
         Rebuild even what is up to date.
     quiet : bool
         Print nothing.
+    entry : str
+        The entry library, one of :data:`ENTRIES`.
 
     Returns
     -------
@@ -589,7 +625,8 @@ def build(
             if not script.is_file():
                 raise BuildError(f"{spec.script} appeared while building; run again")
             path, _ = build_fmu(script, out_dir, name=spec.name, stations=stations,
-                                field_rows=field_rows, packages=packages, force=force, quiet=quiet)
+                                field_rows=field_rows, packages=packages, force=force, quiet=quiet,
+                                entry=entry)
             result[spec.name] = path
     return result
 
@@ -626,7 +663,8 @@ def build_named(name: str, out_dir: str | Path, stations: int = 37, field_rows: 
 
 
 @contextlib.contextmanager
-def fmus_or_build(fmu_dir: str | Path | None, prefix: str = "fmus_") -> Iterator[dict[str, Path]]:
+def fmus_or_build(fmu_dir: str | Path | None, prefix: str = "fmus_", entry: str = "shim"
+                  ) -> Iterator[dict[str, Path]]:
     """The project's FMUs: those in ``fmu_dir``, or built into a temporary folder removed afterwards.
 
     The ``--fmu-dir`` option of the benchmarks::
@@ -641,6 +679,8 @@ def fmus_or_build(fmu_dir: str | Path | None, prefix: str = "fmus_") -> Iterator
         here); None: build them quietly from the working tree.
     prefix : str
         Name prefix of the temporary folder.
+    entry : str
+        The entry library of the FMUs built (one of :data:`ENTRIES`).
 
     Yields
     ------
@@ -652,7 +692,7 @@ def fmus_or_build(fmu_dir: str | Path | None, prefix: str = "fmus_") -> Iterator
         return
     tmp = Path(tempfile.mkdtemp(prefix=prefix))
     try:
-        yield build(tmp, quiet=True)
+        yield build(tmp, quiet=True, entry=entry)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -665,9 +705,13 @@ def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
     parser.add_argument("--field-rows", type=int, default=5,
                         help="x positions Nxf of the field outputs (default 5)")
     parser.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    parser.add_argument("--entry", choices=ENTRIES, default="shim",
+                        help="entry library: the project's (default; pythonfmu's where it cannot be built) "
+                             "or pythonfmu's")
     args = parser.parse_args(argv)
     try:
-        built = build(args.out, stations=args.stations, field_rows=args.field_rows, force=args.force)
+        built = build(args.out, stations=args.stations, field_rows=args.field_rows, force=args.force,
+                      entry=args.entry)
     except (BuildError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

@@ -222,15 +222,18 @@ def _entry(method: Callable, call: str, check: Callable | None, fallback: Callab
 
 
 def _weaken(slave: Any) -> None:
-    """Replace the strong references to ``slave`` in its variables' accessors by a weak proxy."""
+    """Replace the strong references to ``slave`` in its variables' accessors by a weak proxy,
+    and those to the variable itself (pythonfmu's default accessors close over it) by another."""
     proxy = weakref.proxy(slave)
     for var in slave.vars.values():
+        weak = {id(slave): proxy, id(var): weakref.proxy(var)}
         for attr in ("getter", "setter"):
             fn = getattr(var, attr)
             if isinstance(fn, types.MethodType) and fn.__self__ is slave:
                 setattr(var, attr, types.MethodType(fn.__func__, proxy))
             elif isinstance(fn, types.FunctionType) and fn.__closure__:
-                cells = tuple(types.CellType(proxy) if c.cell_contents is slave else c for c in fn.__closure__)
+                cells = tuple(types.CellType(weak[id(c.cell_contents)])
+                              if c.cell_contents is slave or c.cell_contents is var else c for c in fn.__closure__)
                 if any(a is not b for a, b in zip(cells, fn.__closure__)):
                     new = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, fn.__defaults__, cells)
                     new.__kwdefaults__ = fn.__kwdefaults__
@@ -240,7 +243,8 @@ def _weaken(slave: Any) -> None:
 def _keep_module_dict(cls: type) -> None:
     # pythonfmu 0.7's findClass releases the borrowed dict of the slave module once
     # per fmi2Instantiate; one reference per construction keeps the count >= what
-    # is owned (docs/fmi_hardening.md, "Crash at exit").
+    # is owned (docs/fmi_hardening.md, "Crash at exit"). The shim's library
+    # (shim/fmi2_python.c) imports the module once and releases nothing it borrowed.
     module = sys.modules.get(cls.__module__)
     if module is not None:
         _PINNED.append(module.__dict__)
@@ -277,7 +281,8 @@ def guarded(host_errors: tuple[type[BaseException], ...] = ()) -> Callable[[type
         def __init__(self, *args: Any, **kwargs: Any) -> None:
             init(self, *args, **kwargs)
             _weaken(self)
-            _keep_module_dict(cls)
+            if not status_channel(self):  # pythonfmu's library: its findClass releases the dict
+                _keep_module_dict(cls)
 
         cls.__init__ = __init__
         log = cls.log

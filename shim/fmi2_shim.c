@@ -1,33 +1,33 @@
 /*
  * fmi2_shim: the entry library of the project's FMUs on Linux (binaries/linux64/<id>.so).
  *
- * pythonfmu 0.7's export library does not link libpython, so a host that is not
- * Python cannot load it without LD_PRELOAD, and it reports every refusal of the
- * Python slave as fmi2Fatal. This library, built by build_fmus.py with gcc,
+ * The FMI calls themselves are implemented on the Python C API by shim/fmi2_python.c,
+ * built beside this library as SHIM_INNER (<id>.python.so); that library does not link
+ * libpython, so a host that is not Python could not load it without LD_PRELOAD, and it
+ * reports a Python exception as fmi2Fatal. This library, built by fmu_build with gcc,
  *
- *  1. loads libpython with RTLD_GLOBAL before the pythonfmu library (unless the
+ *  1. loads libpython with RTLD_GLOBAL before the inner library (unless the
  *     process already has the Python C API, as a Python host does): the path in
  *     $PLATE_FMU_LIBPYTHON, else the one recorded at build time (SHIM_LIBPYTHON),
  *     else its soname (SHIM_LIBPYTHON_SONAME) through the loader's search path;
- *  2. loads the pythonfmu library renamed SHIM_INNER beside itself (RTLD_LOCAL)
- *     and forwards every fmi2 function to it;
+ *  2. loads the inner library SHIM_INNER beside itself (RTLD_LOCAL) and forwards
+ *     every fmi2 function to it;
  *  3. gives the slave a status channel: the status of a call is the worse of the
- *     pythonfmu status and the worst status the slave logged during the call
+ *     inner status and the worst status the slave logged during the call
  *     (the slave logs its refusals with fmi2Error or fmi2Discard and returns);
- *     it always instantiates pythonfmu with logging on and filters for the host
- *     itself (messages of status >= fmi2Discard always reach the host);
- *  4. after fmi2Fatal, refuses every further call on that instance and frees only
- *     its own record in fmi2FreeInstance (pythonfmu has already released the
- *     Python objects and would release them again);
+ *     it always instantiates the inner library with logging on and filters for the
+ *     host itself (messages of status >= fmi2Discard always reach the host);
+ *  4. after fmi2Fatal, refuses every further call on that instance but
+ *     fmi2FreeInstance;
  *  5. keeps a registry of the FMU states it handed out: a pointer the host never
  *     got (or already freed) is refused with fmi2Error instead of being used;
- *  6. before the state (de)serialization calls, which pythonfmu makes on the
+ *  6. before the state (de)serialization calls, which the inner library makes on the
  *     slave class, makes an empty fmi2SetString on the instance, so that the slave
  *     knows whose call it is (fmu_common.fmi_guard.last_caller).
  *
  * docs/fmi_hardening.md describes the measurements behind this design.
  * Build: gcc -std=c99 -O2 -shared -fPIC -o <id>.so fmi2_shim.c -ldl -lpthread
- *        -DSHIM_INNER='"<id>.pythonfmu.so"' -DSHIM_LIBPYTHON='"..."' -DSHIM_LIBPYTHON_SONAME='"..."'
+ *        -DSHIM_INNER='"<id>.python.so"' -DSHIM_LIBPYTHON='"..."' -DSHIM_LIBPYTHON_SONAME='"..."'
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -40,7 +40,7 @@
 #include <string.h>
 
 #ifndef SHIM_INNER
-#error "define SHIM_INNER, the file name of the pythonfmu library beside this one"
+#error "define SHIM_INNER, the file name of the inner library (fmi2_python.c) beside this one"
 #endif
 #ifndef SHIM_LIBPYTHON
 #define SHIM_LIBPYTHON ""
@@ -76,7 +76,7 @@ typedef struct {
     fmi2ComponentEnvironment componentEnvironment;
 } fmi2CallbackFunctions;
 
-/* ------------------------------------------------------------------ the inner (pythonfmu) library */
+/* ------------------------------------------------------------------ the inner library (fmi2_python.c) */
 #define INNER_FUNCTIONS(X)                                                                                     \
     X(fmi2Component, fmi2Instantiate, (fmi2String, fmi2Type, fmi2String, fmi2String,                         \
                                        const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean))             \
@@ -144,7 +144,7 @@ static void load_inner(void)
     char *slash = strrchr(path, '/');
     size_t dir_len = slash ? (size_t)(slash - path + 1) : 0;
     snprintf(path + dir_len, sizeof path - dir_len, "%s", SHIM_INNER);
-    /* never dlclose'd: pythonfmu keeps the interpreter in a thread of this library */
+    /* never dlclose'd: the inner library keeps the interpreter in a thread of its own */
     void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (lib == NULL) {
         snprintf(load_error, sizeof load_error, "cannot load %s: %s", path, dlerror());
@@ -160,17 +160,17 @@ static void load_inner(void)
     dlopen(info.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
 }
 
-/* pythonfmu finalizes the interpreter it started from its library destructor, which
-   runs after the C++ static destructors of the extension modules (scipy's _uarray)
-   that Python loaded later; those destructors release Python objects without the
-   GIL while the interpreter is still alive, and Py_FinalizeEx then corrupts the heap
+/* An interpreter finalized from a library destructor (pythonfmu's) runs after the C++
+   static destructors of the extension modules (scipy's _uarray) that Python loaded
+   later; those destructors release Python objects without the GIL while the
+   interpreter is still alive, and Py_FinalizeEx then corrupts the heap
    (docs/fmi_hardening.md, "Crash at exit"). Exit handlers run in the reverse order
    of their registration, before those destructors when registered after the modules
    were loaded. So a handler is registered again whenever more shared objects are
    loaded than at its last registration (checked on the FMI calls below); the first
-   one that runs calls finalizePythonInterpreter of every loaded pythonfmu library
-   (of whichever FMU started the interpreter; a no-op in the others and in a Python
-   host, whose interpreter is its own and already finalized). */
+   one that runs calls finalizePythonInterpreter of every loaded library that has one
+   (the inner library of whichever FMU started the interpreter finalizes it; a no-op in
+   the others and in a Python host, whose interpreter is its own). */
 static pthread_mutex_t finalize_lock = PTHREAD_MUTEX_INITIALIZER;
 static size_t objects_at_registration;
 
@@ -222,7 +222,7 @@ static void register_finalizer_if_new_objects(void)
 typedef struct {
     fmi2Component inner;
     fmi2CallbackFunctions host;    /* the host's callbacks */
-    fmi2CallbackFunctions mine;    /* given to pythonfmu: our logger, this record as environment */
+    fmi2CallbackFunctions mine;    /* given to the inner library: our logger, this record as environment */
     char *name;
     int host_logging;
     size_t n_categories;
@@ -249,7 +249,7 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2S
     Shim *s = (Shim *)env;
     if (status > s->worst && status <= fmi2Fatal)
         s->worst = status;
-    /* pythonfmu passes the message as the format string with no arguments; forwarded alike */
+    /* the inner library passes the message as the format string with no arguments; forwarded alike */
     if (s->host.logger != NULL && (status >= fmi2Discard || category_enabled(s, category)))
         s->host.logger(s->host.componentEnvironment, instance, status, category, message);
 }
@@ -372,7 +372,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
     s->inner = inner_fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &s->mine, visible,
                                      fmi2True);
     if (s->inner == NULL) {
-        /* s->mine must outlive nothing: pythonfmu freed its logger with the failed instance */
+        /* s->mine must outlive nothing: the inner library keeps no failed instance */
         free(s->name);
         free(s);
         return NULL;
@@ -395,8 +395,8 @@ EXPORT void fmi2FreeInstance(fmi2Component c)
     Shim *s = (Shim *)c;
     if (s == NULL)
         return;
-    if (!s->dead)
-        inner_fmi2FreeInstance(s->inner);
+    /* also after fmi2Fatal: the inner library released nothing then (fmi2_python.c, 5.) */
+    inner_fmi2FreeInstance(s->inner);
     /* the instance's states stay valid Python objects; drop them from the registry */
     pthread_mutex_lock(&registry_lock);
     for (size_t i = 0; i < n_registry;)
@@ -466,7 +466,7 @@ EXPORT fmi2Status fmi2Terminate(fmi2Component c)
 }
 EXPORT fmi2Status fmi2Reset(fmi2Component c) { FORWARD(inner_fmi2Reset(s->inner)); }
 
-/* nvr > 0 with a NULL array would make pythonfmu read through NULL */
+/* nvr > 0 with a NULL array would make the inner library read through NULL */
 #define ARRAYS_OR_REFUSE(vr, nvr, value)                                             \
     if ((nvr) > 0 && ((vr) == NULL || (value) == NULL)) {                            \
         fmi2Status refused;                                                          \
@@ -510,7 +510,7 @@ EXPORT fmi2Status fmi2CancelStep(fmi2Component c)
 /* Tell the slave which instance the next class-level (de)serialization call is for: an
    empty fmi2SetString, which slaves without String variables do not override (an empty
    fmi2SetReal made a slave with its own set_real raise). fmi2OK, or the status of a
-   failure, which ends the caller's call (after fmi2Fatal pythonfmu's objects are gone). */
+   failure, which ends the caller's call. */
 static fmi2Status announce(Shim *s)
 {
     fmi2ValueReference vr = 0;
@@ -532,7 +532,7 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
     }
     fmi2FMUstate st = NULL;
     fmi2Status r = finish(s, inner_fmi2GetFMUstate(s->inner, &st));
-    if (r > fmi2Warning) { /* pythonfmu made a state object of a refusal: drop it */
+    if (r > fmi2Warning) { /* the slave made a state object of a refusal: drop it */
         if (st != NULL && r < fmi2Fatal)
             inner_fmi2FreeFMUstate(s->inner, &st);
         return r;
@@ -598,7 +598,7 @@ EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi
         return refused;
     if ((bytes == NULL && size > 0) || !known_state(s, state))
         return fmi2Error;
-    /* pythonfmu copies `size` bytes from the state's serialization: make sure it has that many */
+    /* the inner library copies `size` bytes of the state's serialization: it must have that many */
     size_t needed = 0;
     fmi2Status a = announce(s);
     if (a > fmi2Warning)

@@ -213,8 +213,9 @@ def test_both_fmus_with_refusals_exit_cleanly_in_the_c_host(project_fmus, host, 
 
 @pytest.mark.parametrize("name", ["ElasticPlate", "PlateController"])
 def test_instantiation_keeps_the_slave_module_references(name, project_fmus):
-    """pythonfmu's findClass releases the slave module's dict once per fmi2Instantiate; the guard adds
-    one reference per construction (fmu_common.fmi_guard), so the count cannot fall below what is owned."""
+    """pythonfmu's findClass releases the slave module's dict once per fmi2Instantiate, and the guard adds
+    one reference per construction there (fmu_common.fmi_guard); the shim's own library releases nothing it
+    borrowed and the guard adds nothing. Either way the count neither falls below what is owned nor grows."""
     fmu = project_fmus[name]
     md = read_model_description(str(fmu))
     unzip = extract(str(fmu))

@@ -322,9 +322,16 @@ def test_build_without_a_c_compiler_keeps_pythonfmus_binary_and_says_so(tmp_path
         assert zf.read("binaries/linux64/TinyPlantNoCC.so") == export.read_bytes()
         assert "binaries/linux64/TinyPlantNoCC.pythonfmu.so" not in zf.namelist()
     monkeypatch.undo()
-    if build_fmus.c_compiler() is not None:  # with one, the entry is the shim and pythonfmu's library beside it
+    # asked for, pythonfmu's library is the entry too, and no note is printed
+    path, _ = build_fmus.build_fmu(script, tmp_path / "asked", name="TinyPlantNoCC", stations=5, packages=(),
+                                   entry="pythonfmu")
+    assert validate_fmu(str(path)) == [] and "NOTE" not in capsys.readouterr().err
+    with zipfile.ZipFile(path) as zf:
+        assert zf.read("binaries/linux64/TinyPlantNoCC.so") == export.read_bytes()
+    if build_fmus.c_compiler() is not None:  # with one, the entry is the shim and the project's library beside it
         path, _ = build_fmus.build_fmu(script, tmp_path / "cc", name="TinyPlantNoCC", stations=5, packages=())
         assert validate_fmu(str(path)) == []
         with zipfile.ZipFile(path) as zf:
             assert json.loads(zf.read("resources/build_info.json"))["entry"]["linux64"] == "shim"
-            assert zf.read("binaries/linux64/TinyPlantNoCC.pythonfmu.so") == export.read_bytes()
+            assert "binaries/linux64/TinyPlantNoCC.python.so" in zf.namelist()
+            assert export.read_bytes() not in [zf.read(n) for n in zf.namelist() if n.endswith(".so")]
