@@ -2,7 +2,11 @@
 
 A thin pythonfmu adapter over :class:`fmu_controller.controller.PlateControllerCore`:
 it registers the variables, maps them in ``do_step`` and serves vectorized
-``get_real``/``set_real``. The kernels are computed (or loaded from the disk
+``get_real``/``set_real``. The measurements and the loads live in the exchange buffer
+(:mod:`fmu_common.exchange`, indexed by value reference), which the shim's entry
+library reads and writes without Python once the controller has stepped (before the
+first step the loads follow the latest inputs, through Python); ``_meas`` and
+``_loads`` are views of it, so the core reads the inputs where the host wrote them. The kernels are computed (or loaded from the disk
 cache) in ``exit_initialization_mode``, never in ``__init__`` (the builder
 instantiates the class).
 
@@ -37,6 +41,7 @@ from pythonfmu.enums import Fmi2Status
 from fmu_controller.controller import MEASUREMENTS, ControllerSettings, MeasurementError, PlateControllerCore
 from fmu_controller.assigned_rates import rate_warning
 from fmu_common import state_bytes
+from fmu_common.exchange import FAST_GET, FAST_SET, Exchange
 from fmu_common.host_steps import same_step
 from fmu_common.fmi_guard import HostError, deserialize_state, guarded, serialize_state, vr_index
 from fmu_common.contract import EXCHANGED, LOADS, PLATE_PARAMETER_DOC, load_build_config
@@ -47,11 +52,6 @@ NS = _CONFIG.stations
 NXF = _CONFIG.field_rows
 
 _PLATE_DOC = {name: f"design model: {doc}" for name, doc in PLATE_PARAMETER_DOC.items()}
-
-
-def _shift(index: slice | np.ndarray, offset: int) -> slice | np.ndarray:
-    """``index`` (from :func:`fmu_common.fmi_guard.vr_index`) moved down by ``offset``."""
-    return slice(index.start - offset, index.stop - offset) if isinstance(index, slice) else index - offset
 
 
 @guarded()
@@ -87,8 +87,6 @@ class PlateController(Fmi2Slave):
         self.observer_nx = defaults.observer_nx
         self.kernel_dx = defaults.kernel_dx
         self.core: PlateControllerCore | None = None
-        self._meas = np.zeros((len(MEASUREMENTS), NS))
-        self._loads = np.zeros((3, NS))
         self._fields = np.zeros((3, NXF, NS))
         self._energy = 0.0
         self._diag_stale = False   # fields/energy_hat need recomputing
@@ -164,8 +162,24 @@ class PlateController(Fmi2Slave):
                         getter=lambda c=c, i=i, j=j: float(self._diagnostics()[1][c, i, j]), **out),
                         nested=False)
         self._vr_end = len(self.vars)
+        self._exchange = Exchange(self._vr_end)
+        buf = self._exchange.values   # never replaced: the views below and the entry library share it
+        self._meas = buf[self._vr_meas0:self._vr_loads0].reshape(len(MEASUREMENTS), NS)
+        self._loads = buf[self._vr_loads0:self._vr_diag0].reshape(3, NS)
+        self._sync_exchange()
 
     # ------------------------------------------------------------------ variables
+    def _fmi_exchange(self) -> tuple[np.ndarray, np.ndarray]:
+        """The exchange buffer's values and flags (:mod:`fmu_common.exchange`)."""
+        return self._exchange.values, self._exchange.flags
+
+    def _sync_exchange(self) -> None:
+        """Flag what the buffer holds: the inputs always; once stepped, a set of an input is a
+        plain store and the loads are current (before, they follow the latest inputs)."""
+        stepped = self.core is not None and self.core.steps > 0
+        self._exchange.mark(slice(self._vr_meas0, self._vr_loads0), FAST_GET | (FAST_SET if stepped else 0))
+        self._exchange.mark(slice(self._vr_loads0, self._vr_diag0), FAST_GET if stepped else 0)
+
     def _set_meas(self, k: int, j: int, v: float) -> None:
         self._meas[k, j] = v
         self._fresh_inputs = True
@@ -173,7 +187,7 @@ class PlateController(Fmi2Slave):
     def _refresh_outputs(self) -> None:
         # Before the first step, outputs follow the latest inputs (the first sample).
         if self.core is not None and self._fresh_inputs and self.core.steps == 0:
-            self._loads = self.core.start(self._meas)
+            self._loads[...] = self.core.start(self._meas)
             self._diag_stale = True
             self._fresh_inputs = False
 
@@ -188,21 +202,23 @@ class PlateController(Fmi2Slave):
         v, index, lo, hi = vr_index(self, "get_real", vrs)
         if v.size == 0:
             return []
+        buf = self._exchange.values
         if lo >= self._vr_meas0 and hi < self._vr_loads0:
-            return self._meas.ravel()[_shift(index, self._vr_meas0)].tolist()
+            return buf[index].tolist()
         if lo >= self._vr_loads0:
             self._refresh_outputs()  # a MeasurementError is logged by the guard (fmi2Error)
             if hi < self._vr_diag0:
-                return self._loads.ravel()[_shift(index, self._vr_loads0)].tolist()
+                return buf[index].tolist()
             energy, fields = self._diagnostics()
             table = np.concatenate([self._loads.ravel(), [energy], fields.ravel()])
-            return table[_shift(index, self._vr_loads0)].tolist()
+            return table[index - self._vr_loads0 if isinstance(index, np.ndarray)
+                         else slice(index.start - self._vr_loads0, index.stop - self._vr_loads0)].tolist()
         return super().get_real(vrs)
 
     def set_real(self, vrs, values):
         v, index, lo, hi = vr_index(self, "set_real", vrs)
         if v.size and lo >= self._vr_meas0 and hi < self._vr_loads0:
-            self._meas.ravel()[_shift(index, self._vr_meas0)] = values
+            self._exchange.values[index] = values
             self._fresh_inputs = True
             return
         super().set_real(vrs, values)
@@ -238,6 +254,7 @@ class PlateController(Fmi2Slave):
         self._settings.update(stations=NS, field_rows=NXF)
         self._fresh_inputs = True
         self._diag_stale = True
+        self._sync_exchange()
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         core = self.core
@@ -256,10 +273,11 @@ class PlateController(Fmi2Slave):
         except MeasurementError as exc:
             self.log(f"doStep at t = {current_time:.6g}: {exc}", Fmi2Status.error)
             return False
-        self._loads = loads
+        self._loads[...] = loads
         self._fresh_inputs = False
         self._diag_stale = True
         self._time = current_time + step_size
+        self._sync_exchange()
         return True
 
     # ------------------------------------------------------------------ FMU state
@@ -284,11 +302,12 @@ class PlateController(Fmi2Slave):
         a, sc = state.arrays, state.scalars
         core.set_state({"started": sc["started"], "steps": sc["steps"], "loads": a["core_loads"],
                         "x": a["x"], "U": a["U"]})
-        self._meas = np.array(a["meas"], dtype=float)
-        self._loads = np.array(a["loads"], dtype=float)
+        self._meas[...] = a["meas"]
+        self._loads[...] = a["loads"]
         self._fresh_inputs = bool(sc["fresh"])
         self._time = float(sc["time"])
         self._diag_stale = True
+        self._sync_exchange()
 
     _fmu_state_to_bytes = staticmethod(serialize_state)
 

@@ -23,10 +23,13 @@ are fixed at build time by ``build_config.json``, see :mod:`fmu_common.contract`
   ``docs/plate_initial_state.md``).
 
 Initialization builds the discretization (an eigen-decomposition per y-transform
-block). Outputs are computed on request and cached until the state changes: both
-edges' outputs come from one product, the field outputs cost more and the two
-energies most (they need the whole field; ``benchmarks/plant.py`` times them),
-so read ``energy`` at output intervals rather than every step.
+block). Both edges' outputs come from one product, computed once per state (after
+initialization, each step and a restored state) into the exchange buffer
+(:mod:`fmu_common.exchange`), where the shim's entry library reads them with the
+inputs it writes, without Python. The field outputs and the two energies are computed
+on request and cached until the state changes: the fields cost more and the energies
+most (they need the whole field; ``benchmarks/plant.py`` times them), so read
+``energy`` at output intervals rather than every step.
 
 The slave module name differs from the controller's (pythonfmu issue 228: FMUs in
 one process share ``sys.modules``). The FMI entry points are wrapped by
@@ -43,6 +46,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
 from fmu_common import state_bytes
+from fmu_common.exchange import FAST_GET, FAST_SET, Exchange
 from fmu_common.host_steps import substeps
 from fmu_common.fmi_guard import HostError, deserialize_state, guarded, serialize_state, vr_index
 from fmu_common.contract import (ACTUATED_EDGE_MEASUREMENTS, EDGE_MEASUREMENTS, EXCHANGED, LOADS, PLATE_PARAMETER_DOC,
@@ -107,7 +111,7 @@ BOOLEAN_PARAMETERS: dict[str, tuple[bool, str]] = {
                   "the raw sampled state (Boolean)"),
 }
 
-# value kinds of the real buffer (_EDGE: both edges' measurements, computed together)
+# value kinds of the real buffer (_EDGE: both edges' measurements, computed together once per state)
 _PAR, _IN, _EDGE, _ENERGY, _FIELD = range(5)
 #: Most internal sub-steps one doStep may take: a host's huge step is refused, not run for hours.
 MAX_SUBSTEPS = 100_000
@@ -183,7 +187,9 @@ class ElasticPlate(Fmi2Slave):
                     self._add(Real(f"{fam}_field[{i},{j}]", description=f"{fam} at x_{i} = {xf[i - 1]:.6g}, "
                                    f"station y_{j} = ({j}-1) L/({NS}-1) ({unit})", **out), _FIELD)
         self._kind_arr = np.asarray(self._kind)
-        self._buf = np.asarray(self._values, dtype=float)
+        self._exchange = Exchange(len(self._values))
+        self._buf = self._exchange.values   # the real values by value reference, never replaced
+        self._buf[:] = self._values
         self._in_vr = np.flatnonzero(self._kind_arr == _IN)  # U1[1..Ns], U2[..], U3[..]
         self._in_index = slice(int(self._in_vr[0]), int(self._in_vr[-1]) + 1)
         assert np.array_equal(self._in_vr, np.arange(self._in_index.start, self._in_index.stop))
@@ -192,7 +198,9 @@ class ElasticPlate(Fmi2Slave):
         assert np.array_equal(self._edge_vr, np.arange(self._meas_index.start, self._meas_index.stop))
         self._energy_vr = np.flatnonzero(self._kind_arr == _ENERGY)
         self._field_vr = np.flatnonzero(self._kind_arr == _FIELD)
-        self._stale = {_EDGE: True, _ENERGY: True, _FIELD: True}
+        self._exchange.mark(self._in_index, FAST_SET | FAST_GET)   # inputs: stored as given (do_step checks)
+        self._exchange.mark(self._meas_index, FAST_GET)            # edge outputs: current for every state
+        self._stale = {_ENERGY: True, _FIELD: True}
         self._xf = xf
 
     # ------------------------------------------------------------------ registration
@@ -226,10 +234,10 @@ class ElasticPlate(Fmi2Slave):
             state = model.initial_state_from_spec(spec, t0=self._start_time)
         except (ParameterError, PlateError) as exc:  # logged by the guard, fmi2Error
             raise HostError(f"ElasticPlate initialization failed: {exc}") from exc
-        self._model, self._state = model, state
+        self._model = model
         self._settings = {**values, **{name: int(getattr(self, name)) for name in INTEGER_PARAMETERS},
                           "stations": NS, "field_rows": NXF}
-        self._mark_stale()
+        self._new_state(state)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._model is None or self._state is None:
@@ -250,23 +258,28 @@ class ElasticPlate(Fmi2Slave):
         except PlateError as exc:  # NaN/Inf input, bad step size, blow-up: state unchanged
             self.log(f"ElasticPlate doStep from t = {current_time:.9g} failed: {exc}", Fmi2Status.discard)
             return False
-        self._state = new
-        self._mark_stale()
+        self._new_state(new)
         return True
 
     # ------------------------------------------------------------------ vectorized access
-    def _mark_stale(self) -> None:
+    def _new_state(self, state: PlateState) -> None:
+        """Take ``state``: its edge outputs into the buffer, the other outputs stale."""
+        assert self._model is not None
+        self._state = state
+        self._buf[self._meas_index] = self._model.edge_measurements(state).ravel()
         for k in self._stale:
             self._stale[k] = True
+
+    def _fmi_exchange(self) -> tuple[np.ndarray, np.ndarray]:
+        """The exchange buffer's values and flags (:mod:`fmu_common.exchange`)."""
+        return self._exchange.values, self._exchange.flags
 
     def _refresh(self, kind: int) -> None:
         model, state = self._model, self._state
         if model is None or state is None:
             self._buf[self._vr_of(kind)] = 0.0  # before initialization: nothing computed yet
             return
-        if kind == _EDGE:
-            self._buf[self._meas_index] = model.edge_measurements(state).ravel()
-        elif kind == _ENERGY:
+        if kind == _ENERGY:
             self._buf[self._energy_vr] = model.energies(state)
         elif kind == _FIELD:
             fields = model.field_outputs(state, self._xf)
@@ -274,7 +287,7 @@ class ElasticPlate(Fmi2Slave):
         self._stale[kind] = False
 
     def _vr_of(self, kind: int) -> np.ndarray:
-        return {_EDGE: self._edge_vr, _ENERGY: self._energy_vr, _FIELD: self._field_vr}[kind]
+        return {_ENERGY: self._energy_vr, _FIELD: self._field_vr}[kind]
 
     def get_real(self, vrs: list[int]) -> list[float]:
         v, index, lo, hi = vr_index(self, "get_real", vrs)
@@ -317,9 +330,8 @@ class ElasticPlate(Fmi2Slave):
         shapes = {"z": self._model.rest_state().z.shape, "inputs": self._in_vr.shape}
         state = state_bytes.check_state(state, "ElasticPlate", self._settings, shapes, ("t",))
         # copies: a saved state can be restored many times
-        self._state = PlateState(float(state.scalars["t"]), np.array(state.arrays["z"], dtype=complex))
         self._buf[self._in_vr] = state.arrays["inputs"]
-        self._mark_stale()
+        self._new_state(PlateState(float(state.scalars["t"]), np.array(state.arrays["z"], dtype=complex)))
 
     _fmu_state_to_bytes = staticmethod(serialize_state)
 
