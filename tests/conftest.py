@@ -4,7 +4,9 @@
 built once per test session from the working tree by :func:`fmu_build.build` (the
 same path as ``python build_fmus.py``) into a temporary folder, with the default
 options (Ns = 37, 5 field rows). Tests that need the real FMUs should use it
-rather than build their own copies.
+rather than build their own copies. ``fallback_fmus``: the same two FMUs built with
+pythonfmu's entry library (``entry="pythonfmu"``, the build without a C compiler),
+once per session, for the tests that compare the two entry libraries.
 """
 from __future__ import annotations
 
@@ -27,4 +29,13 @@ def project_fmus(tmp_path_factory) -> dict[str, Path]:
     missing = {"ElasticPlate", "PlateController"} - set(built)
     if missing:
         raise RuntimeError(f"build_fmus.build did not build {sorted(missing)}")
+    return {name: Path(path) for name, path in built.items()}
+
+
+@pytest.fixture(scope="session")
+def fallback_fmus(tmp_path_factory) -> dict[str, Path]:
+    """``{"ElasticPlate": path, "PlateController": path}`` with pythonfmu's entry library."""
+    from fmu_build import builder as build_fmus
+
+    built = build_fmus.build(tmp_path_factory.mktemp("fallback_fmus"), quiet=True, entry="pythonfmu")
     return {name: Path(path) for name, path in built.items()}

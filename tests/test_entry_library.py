@@ -36,13 +36,6 @@ RECORD = ([f"{fam}[{j}]" for fam in ("w", "w_t", "w_x", "alpha", "alpha_t", "alp
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the shim is built on Linux")
 
 
-@pytest.fixture(scope="module")
-def fallback_fmus(tmp_path_factory) -> dict[str, Path]:
-    from fmu_build import build
-
-    return build(tmp_path_factory.mktemp("fallback_fmus"), quiet=True, entry="pythonfmu")
-
-
 def _loop(fmus: dict, stop: float):
     from cosim.master import run_cosimulation
 
