@@ -884,17 +884,24 @@ class PlateModel:
     def _build_edge_maps(self) -> None:
         """Reconstruction rows of the edge traces (part of the shared decomposition).
 
-        Only the position rows q_w, q_a, q_b at x = 0 and x = 1 are kept: the
-        columns of ``V`` are eigenvectors of ``[q; v]' = A [q; v]`` with ``q' = v``,
-        so their rate rows are ``lam`` times their position rows (to 4e-12
-        relative at the default grid, ``docs/speed.md`` section 3), and the rate
-        traces are the position rows applied to ``lam z``. One product per step
-        for both edges, with half the memory of separate rate rows.
+        The position rows q_w, q_a, q_b at x = 0 and x = 1 of ``V``, and the rate rows
+        as ``lam`` times the position rows: the columns of ``V`` are eigenvectors of
+        ``[q; v]' = A [q; v]`` with ``q' = v``, so their rate rows are ``lam`` times
+        their position rows (to 4e-12 relative at the default grid), and
+        ``Re(c (lam z)) = Re((lam c) z)`` folds ``lam`` into the rows once, here.
+        Stored per block as a (12, 2 m) matrix, so that a step's traces are one
+        matrix-vector product per block on ``z.view(float)``: numpy's stacked product
+        of two rows ([z; lam z]) packs the matrix on every block and cost twice as
+        much (``docs/speed.md`` section 3).
         """
         n1 = self._n1
         at_node = np.array([0, n1, 2 * n1, n1 - 1, 2 * n1 - 1, 3 * n1 - 1])
         Cq = self._V_re[:, at_node, :]                      # (blocks, 6, 2 m): Re(c z) = Cq z.view(float)
-        self._C_edgeT = np.ascontiguousarray(Cq.transpose(0, 2, 1))
+        c_lam = (Cq[..., 0::2] - 1j * Cq[..., 1::2]) * self._lam[:, None, :]   # the rows c lam, complex
+        rates = np.empty_like(Cq)
+        rates[..., 0::2] = c_lam.real
+        rates[..., 1::2] = -c_lam.imag
+        self._W_edge = np.ascontiguousarray(np.concatenate([Cq, rates], axis=1))   # (blocks, 12, 2 m)
         # alpha_y on the edge: the L2 projection of d/dy of the sine-space trace onto the
         # cosine space is diagonal in k (self._dy)
         self._edge_station_map = np.vstack([self._S_st, self._C_st, self._C_st * self._dy])
@@ -1202,10 +1209,8 @@ class PlateModel:
         x = 1, then the rates v_w, v_a, v_b in the same order (``_build_edge_maps``)."""
         if state.z.shape != self._lam.shape:
             raise PlateInputError(f"state has shape {state.z.shape}, expected {self._lam.shape}")
-        Z = np.empty((self._lam.shape[0], 2, self._lam.shape[1]), complex)
-        Z[:, 0] = state.z
-        np.multiply(self._lam, state.z, out=Z[:, 1])
-        return np.matmul(Z.view(float), self._C_edgeT).reshape(-1, 12)
+        zr = np.ascontiguousarray(state.z).view(float)
+        return np.matmul(self._W_edge, zr[..., None])[..., 0]
 
     @blas_single
     def edge_measurements(self, state: PlateState) -> np.ndarray:
