@@ -100,6 +100,8 @@ MODEL_OPTIONS: dict[str, bool] = {"canGetAndSetFMUstate": True, "canSerializeFMU
 SHIM_SOURCE = REPO / "shim" / "fmi2_shim.c"
 #: Source of the FMI implementation on the Python C API that the shim loads.
 PYTHON_ENTRY_SOURCE = REPO / "shim" / "fmi2_python.c"
+#: The FMI 2.0 types both entry sources include.
+ENTRY_TYPES = REPO / "shim" / "fmi2_types.h"
 #: Values of the ``entry`` build option: the project's library (with pythonfmu's as the
 #: fallback where it cannot be built) or pythonfmu's library.
 ENTRIES: tuple[str, ...] = ("shim", "pythonfmu")
@@ -417,11 +419,13 @@ def _choose_entry(options: dict, entry: str) -> str | None:
     """
     if entry not in ENTRIES:
         raise BuildError(f"entry = {entry!r}: the entry library is one of {', '.join(ENTRIES)}")
-    sources = SHIM_SOURCE.is_file() and PYTHON_ENTRY_SOURCE.is_file()  # an install without the source tree
+    # False in an install without the source tree
+    sources = SHIM_SOURCE.is_file() and PYTHON_ENTRY_SOURCE.is_file() and ENTRY_TYPES.is_file()
     compiler = c_compiler() if entry == "shim" and sources and python_headers() else None
     options["entry"] = {"linux64": "shim" if compiler else "pythonfmu", "win64": "pythonfmu"}
     if compiler:
-        options["shim_sha256"] = hashlib.sha256(SHIM_SOURCE.read_bytes() + PYTHON_ENTRY_SOURCE.read_bytes()).hexdigest()
+        options["shim_sha256"] = hashlib.sha256(SHIM_SOURCE.read_bytes() + PYTHON_ENTRY_SOURCE.read_bytes()
+                                                  + ENTRY_TYPES.read_bytes()).hexdigest()
         options["libpython"] = libpython_paths()[0]
     return compiler
 
