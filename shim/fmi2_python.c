@@ -64,6 +64,16 @@ static void *life(void *arg)
 {
     (void)arg;
     Py_InitializeEx(0);
+    /* threading takes the thread that first imports it for its main thread, and
+       Py_FinalizeEx (threading._shutdown) waits for every other thread it knows. Imported
+       first from a host thread (a venv's site imports nothing that imports it), it waited
+       at exit for that host thread's state, which lives until the process ends: a C host
+       hung in exit (docs/fmi_hardening.md, "Crash at exit", the hang in a venv). So import it here, on the thread that
+       finalizes. */
+    PyObject *threading = PyImport_ImportModule("threading");
+    if (threading == NULL)
+        PyErr_Clear();
+    Py_XDECREF(threading);
     PyThreadState *main_state = PyEval_SaveThread();
     pthread_mutex_lock(&life_lock);
     ready = 1;
