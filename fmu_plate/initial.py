@@ -294,7 +294,7 @@ class InitialStateSpec:
         grid carries at a group velocity off the continuum Timoshenko plate's by more than
         this fraction of the wave speed (:mod:`fmu_plate.resolved_modes`,
         ``docs/plate_initial_state.md`` section 9); > 0, ``inf`` keeps every speed (the
-        wavenumber cutoff alone, the filter before issue 21).
+        wavenumber cutoff alone, the earlier filter).
     values : ModalInitialValues, optional
         The paper state's per-mode values; ignored when ``smooth``.
     """

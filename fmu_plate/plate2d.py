@@ -619,8 +619,8 @@ class PlateModel:
         ``docs/model.md`` section 7). ``inf`` drives every mode.
     trigonometric_loads : bool
         Spread the station loads over y as the trigonometric sum the stations represent
-        (True: a controlled mode n loads block n only) or piecewise linearly (False, as
-        before issue 21); :mod:`fmu_plate.station_loads`.
+        (True: a controlled mode n loads block n only) or piecewise linearly (False, the
+        earlier interpolant); :mod:`fmu_plate.station_loads`.
     blocks : sequence of int, optional
         Transform indices k (0..ny) to build; all by default. The blocks are
         exactly decoupled, so a model restricted to the indices an initial state
