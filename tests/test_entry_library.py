@@ -18,7 +18,6 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from pin_compare import assert_close_by_family, by_family
@@ -65,9 +64,12 @@ def test_two_loops_stepped_in_two_threads_equal_a_serial_run(project_fmus):
     serial = _loop(project_fmus, 0.3)
     with ThreadPoolExecutor(2) as pool:
         runs = list(pool.map(lambda _: _loop(project_fmus, 0.3), range(2)))
+    # Not bit for bit: in a fresh venv 105 of 481 w values of a threaded run differed from the serial
+    # run by one ulp (5.2e-13 relative), BLAS rounding under concurrency (the library's mechanism
+    # was not isolated; here, outside a venv, they were equal). A race between the instances'
+    # states would be O(1), so 1e-12 of each family's largest value separates the two.
     for run in runs:
-        for fam, values in serial.items():
-            np.testing.assert_array_equal(run[fam], values, err_msg=fam)
+        assert_close_by_family(run, serial, rtol=1e-12, scale_floor=1e-300)
 
 
 @pytest.mark.slow  # two child processes of 120 instantiations
