@@ -54,6 +54,11 @@ NXF = _CONFIG.field_rows
 _PLATE_DOC = {name: f"design model: {doc}" for name, doc in PLATE_PARAMETER_DOC.items()}
 
 
+def _shift(index: slice | np.ndarray, offset: int) -> slice | np.ndarray:
+    """``index`` (from :func:`fmu_common.fmi_guard.vr_index`) moved down by ``offset``."""
+    return slice(index.start - offset, index.stop - offset) if isinstance(index, slice) else index - offset
+
+
 @guarded()
 class PlateController(Fmi2Slave):
     """Observer-based backstepping boundary controller of the 2-D plate (Huang & Wang)."""
@@ -219,8 +224,7 @@ class PlateController(Fmi2Slave):
                 return buf[index].tolist()
             energy, fields = self._diagnostics()
             table = np.concatenate([self._loads.ravel(), [energy], fields.ravel()])
-            return table[index - self._vr_loads0 if isinstance(index, np.ndarray)
-                         else slice(index.start - self._vr_loads0, index.stop - self._vr_loads0)].tolist()
+            return table[_shift(index, self._vr_loads0)].tolist()
         return super().get_real(vrs)
 
     def set_real(self, vrs, values):

@@ -68,8 +68,7 @@ import scipy.sparse as sp
 
 from .load_band import LOAD_BANDWIDTH, check_load_bandwidth, driven_modes
 from .station_loads import TRIGONOMETRIC_LOADS, station_interpolation
-from .resolved_modes import (SPEED_TOLERANCE, check_speed_tolerance, first_unresolved_ranks, kinetic_family,
-                             speed_resolved)
+from .resolved_modes import SPEED_TOLERANCE, check_speed_tolerance, first_unresolved_ranks, speed_resolved
 from .initial import InitialStateSpec, ModalInitialValues, paper_initial_fields, smooth_initial_fields
 from fmu_common.blas import blas_single, single_threaded_blas
 from fmu_common.host_steps import same_step, substeps
@@ -809,9 +808,7 @@ class PlateModel:
         wgt = np.where(lam.imag > 0.0, 2.0, 1.0)[keep]
         gain = Vinv[keep][:, n:] @ sla.cho_solve(cf, B)
         rows = np.arange(2 * N) if n == N else np.concatenate([np.arange(2 * n1, N), N + np.arange(2 * n1, N)])
-        kx = self._mode_wavenumbers(V[:n, keep], n // n1)
-        p = self.params
-        family = kinetic_family(V[:n, keep], self.xel.M, (p.a, p.mu1, p.mu2))
+        kx, family = self._mode_labels(V[:n, keep], n // n1)
         return n, rows, lam[keep], V[:, keep] * wgt, Vinv[keep], gain, M, Kc, kx, family
 
     def _conservative_modes(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -823,9 +820,7 @@ class PlateModel:
         M, _, _, Kc, _ = self.block_matrices(k)
         n = M.shape[0]
         w2, Q = sla.eigh(Kc, M)
-        p = self.params
-        return (np.sqrt(np.maximum(w2, 0.0)), self._mode_wavenumbers(Q, n // self._n1),
-                kinetic_family(Q, self.xel.M, (p.a, p.mu1, p.mu2)))
+        return (np.sqrt(np.maximum(w2, 0.0)), *self._mode_labels(Q, n // self._n1))
 
     def _block_grams(self, n: int, rows: np.ndarray, M: np.ndarray, Kc: np.ndarray,
                      mu: float, kap: float) -> tuple[sp.csr_matrix, sp.csr_matrix]:
@@ -933,25 +928,28 @@ class PlateModel:
         self._edge_station_map = np.vstack([self._S_st, self._C_st, self._C_st * self._dy])
         self._edge_gather, self._edge_sign = _edge_selection(self.grid.stations)
 
-    def _mode_wavenumbers(self, Q: np.ndarray, n_fields: int) -> np.ndarray:
-        """x-wavenumber of each eigenmode (columns of the position part ``Q``).
+    def _mode_labels(self, Q: np.ndarray, n_fields: int) -> tuple[np.ndarray, np.ndarray]:
+        """x-wavenumber and kinetic family of each eigenmode (columns of the position part ``Q``).
 
         ``kx^2 = sum_f m_f q_f^H K_x q_f / sum_f m_f q_f^H M_x q_f`` over the fields
         f (w, alpha, beta, or beta alone) with the inertias ``m_f = a, mu1, mu2``:
         the Rayleigh quotient of d/dx weighted as the kinetic energy. A resolved
         mode with m half-waves in x has ``kx ~ m pi``; the grid represents up to
-        about ``pi nx x_order`` (``docs/plate_initial_state.md``).
+        about ``pi nx x_order`` (``docs/plate_initial_state.md``). The family is the
+        field (0, 1, 2: w, alpha, beta) whose term ``m_f q_f^H M_x q_f`` is the largest,
+        the field with most of the mode's kinetic norm (the speed rule's family,
+        :mod:`fmu_plate.resolved_modes`).
         """
         p, n1 = self.params, self._n1
         Mx, Kx = self.xel.M, self.xel.K
         inertia = (p.a, p.mu1, p.mu2)[3 - n_fields :]
         num = np.zeros(Q.shape[1])
-        den = np.zeros(Q.shape[1])
+        kinetic = np.zeros((len(inertia), Q.shape[1]))
         for f, m_f in enumerate(inertia):
             q = Q[f * n1 : (f + 1) * n1]
             num += m_f * np.einsum("im,ij,jm->m", q.conj(), Kx, q).real
-            den += m_f * np.einsum("im,ij,jm->m", q.conj(), Mx, q).real
-        return np.sqrt(np.maximum(num, 0.0) / den)
+            kinetic[f] = m_f * np.einsum("im,ij,jm->m", q.conj(), Mx, q).real
+        return np.sqrt(np.maximum(num, 0.0) / kinetic.sum(axis=0)), np.argmax(kinetic, axis=0) + (3 - n_fields)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -1000,12 +998,11 @@ class PlateModel:
         keeps every mode.
         """
         tolerance = check_speed_tolerance(tolerance)
-        mask = np.zeros(self._lam.shape, bool)
+        mask = np.arange(self._lam.shape[1]) < np.asarray(self._n_modes)[:, None]   # the real modes
+        if math.isinf(tolerance):
+            return mask
         mu, kap, sig = (s[self.blocks] for s in _y_symbols(self.grid.ny, self.params.L))
         for b, m in enumerate(self._n_modes):
-            if math.isinf(tolerance):
-                mask[b, :m] = True
-                continue
             omega, kx, family = self._conservative[b]
             first = first_unresolved_ranks(omega, kx, family, self.params, kap[b] / mu[b], sig[b] / mu[b], tolerance)
             mask[b, :m] = speed_resolved(self._kx[b, :m], self._family[b, :m], first)

@@ -5,7 +5,7 @@ eigenmode's discrete group velocity with the continuum Timoshenko dispersion rel
 same spanwise index (``docs/plate_initial_state.md`` section 9):
 
 - each mode belongs to the family (w, alpha, beta) that carries most of its kinetic norm
-  (:func:`kinetic_family`);
+  (``PlateModel.mode_families``);
 - between free (natural) edges the m-th mode of a family in the order of its x-wavenumber
   label has m half-waves, so it stands for ``kx = m pi`` (its rank, :func:`family_ranks`);
 - its discrete group velocity is ``d omega / d kx`` along the ranks of its family, the
@@ -28,9 +28,8 @@ import numpy as np
 
 from fmu_common.parameters import PlateParameters, check_positive_or_inf
 
-__all__ = ["SPEED_TOLERANCE", "FIRST_RANK", "check_speed_tolerance", "wave_speeds", "kinetic_family",
-           "timoshenko_branches", "continuum_group_velocity", "family_ranks", "speed_errors",
-           "first_unresolved_ranks", "speed_resolved"]
+__all__ = ["SPEED_TOLERANCE", "FIRST_RANK", "check_speed_tolerance", "wave_speeds", "timoshenko_branches",
+           "continuum_group_velocity", "family_ranks", "speed_errors", "first_unresolved_ranks", "speed_resolved"]
 
 #: Default tolerance on a kept mode's group velocity, as a fraction of its family's wave speed.
 #: Measured through both FMUs (``docs/plate_initial_state.md`` sections 9.1 and 9.3; filtered paper
@@ -53,19 +52,6 @@ def check_speed_tolerance(value: float) -> float:
 def wave_speeds(params: PlateParameters) -> np.ndarray:
     """The families' wave speeds ``1/sqrt(eps), 1/sqrt(mu1), 1/sqrt(mu2)`` (w, alpha, beta)."""
     return np.array([math.sqrt(params.kGh / params.a), 1.0 / math.sqrt(params.mu1), 1.0 / math.sqrt(params.mu2)])
-
-
-def kinetic_family(Q: np.ndarray, Mx: np.ndarray, inertia: tuple[float, ...]) -> np.ndarray:
-    """Per column of the position part ``Q`` (fields stacked), the field with the largest kinetic norm.
-
-    Returns 0, 1, 2 for w, alpha, beta; a block with fewer fields holds the last ones
-    (beta alone: every mode is 2).
-    """
-    n1 = Mx.shape[0]
-    n_fields = Q.shape[0] // n1
-    ke = np.stack([m_f * np.einsum("im,ij,jm->m", Q[f * n1:(f + 1) * n1].conj(), Mx, Q[f * n1:(f + 1) * n1]).real
-                   for f, m_f in enumerate(inertia[3 - n_fields:])])
-    return np.argmax(ke, axis=0) + (3 - n_fields)
 
 
 def timoshenko_branches(kx: np.ndarray, params: PlateParameters, ky2: float, ky: float
