@@ -10,9 +10,9 @@
  *
  *  1. The interpreter is started once per process (in a thread of its own, which also
  *     finalizes it when the shim's exit handler calls finalizePythonInterpreter), or
- *     joined in a Python host. The slave module is imported once and the class taken
- *     from it by name: the slave script is never executed again (no findClass, whose
- *     per-instantiation references leak, docs/fmi_hardening.md, "Leak").
+ *     joined in a Python host. The slave module is imported once per build and the class
+ *     taken from it by name: the slave script is never executed again for the same build
+ *     (no findClass, whose per-instantiation references leak, docs/fmi_hardening.md, "Leak").
  *  2. Each calling OS thread gets one Python thread state, made by one PyGILState_Ensure
  *     the first time that thread calls and kept; every later call is one
  *     PyEval_RestoreThread / PyEval_SaveThread pair (pythonfmu creates and destroys a
@@ -345,31 +345,71 @@ static PyObject *slave_module_name(const char *resources)
     return name;
 }
 
-/* The slave class: the resources folder on sys.path once, the module imported once. */
+/* The slave classes of the process, one per build: Python code, compiled once per process and
+   kept in sys.modules under ENTRY_REGISTRY, because every extraction of an FMU loads its own
+   copy of this library (whose statics are its own) while builds share the interpreter.
+   The key is the build's resources/build_info.json (its input hash covers the build options,
+   the slave script and the packages). The first build of a module imports it under its own
+   name (sys.modules[name], as pythonfmu's findClass leaves it); another build of the same
+   module (other --stations, say) loads its own copy from its own folder under a name of its
+   own, so that it reads its own build_config.json: with one module for both, the second
+   plate ran with the first one's stations and its outputs were wrong (docs/fmi_hardening.md,
+   "Entry library and libpython"). Two extractions of one build share one class: the module
+   is never executed again for them (no findClass leak). */
+#define ENTRY_REGISTRY "_fmi2_python_entry_1"
+static const char registry_source[] =
+    "import importlib, importlib.util, os, sys\n"
+    "classes = {}\n"
+    "def slave_class(resources, module, cls):\n"
+    "    try:\n"
+    "        with open(os.path.join(resources, 'build_info.json'), 'rb') as f:\n"
+    "            key = (module, f.read())\n"
+    "    except OSError:\n"
+    "        key = (module, b'')\n"
+    "    found = classes.get(key)\n"
+    "    if found is not None:\n"
+    "        return found\n"
+    "    if resources not in sys.path:\n"
+    "        sys.path.insert(0, resources)\n"
+    "    if not any(k[0] == module for k in classes):\n"
+    "        mod = importlib.import_module(module)\n"
+    "    else:\n"
+    "        name = '%s__build%d' % (module, len(classes))\n"
+    "        spec = importlib.util.spec_from_file_location(name, os.path.join(resources, module + '.py'))\n"
+    "        mod = importlib.util.module_from_spec(spec)\n"
+    "        sys.modules[name] = mod\n"
+    "        spec.loader.exec_module(mod)\n"
+    "    classes[key] = found = getattr(mod, cls)\n"
+    "    return found\n";
+
+/* sys.modules[ENTRY_REGISTRY].slave_class, made on first use; a new reference. */
+static PyObject *registry_function(void)
+{
+    PyObject *modules = PyImport_GetModuleDict(); /* borrowed */
+    PyObject *reg = PyDict_GetItemString(modules, ENTRY_REGISTRY); /* borrowed */
+    if (reg == NULL) {
+        PyObject *code = Py_CompileString(registry_source, "<" ENTRY_REGISTRY ">", Py_file_input);
+        if (code == NULL)
+            return NULL;
+        reg = PyImport_ExecCodeModule(ENTRY_REGISTRY, code); /* new; also in sys.modules */
+        Py_DECREF(code);
+        if (reg == NULL)
+            return NULL;
+        Py_DECREF(reg); /* sys.modules keeps it */
+    }
+    return PyObject_GetAttrString(reg, "slave_class");
+}
+
+/* The slave class of the build in `resources`: a new reference, or NULL with a Python error. */
 static PyObject *slave_class(const char *resources)
 {
-    PyObject *sys_path = PySys_GetObject("path"); /* borrowed */
-    PyObject *dir = PyUnicode_FromString(resources);
-    if (sys_path == NULL || dir == NULL || !PyList_Check(sys_path)) {
-        Py_XDECREF(dir);
-        PyErr_SetString(PyExc_RuntimeError, "sys.path is not a list");
-        return NULL;
-    }
-    int present = PySequence_Contains(sys_path, dir);
-    if (present == 0)
-        present = PyList_Insert(sys_path, 0, dir) == 0;
-    Py_DECREF(dir);
-    if (present < 0)
-        return NULL;
     PyObject *name = slave_module_name(resources);
     if (name == NULL)
         return NULL;
-    PyObject *module = PyImport_Import(name);
+    PyObject *fn = registry_function();
+    PyObject *cls = fn ? PyObject_CallFunction(fn, "sOs", resources, name, ENTRY_MODEL) : NULL;
+    Py_XDECREF(fn);
     Py_DECREF(name);
-    if (module == NULL)
-        return NULL;
-    PyObject *cls = PyObject_GetAttrString(module, ENTRY_MODEL);
-    Py_DECREF(module);
     return cls;
 }
 
