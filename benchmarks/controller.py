@@ -27,16 +27,19 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from cosim.extraction import extracted  # noqa: E402
 from fmu_controller.controller import MEASUREMENTS  # noqa: E402
 
 _INIT_CHILD = """
-import sys, time
+import atexit, shutil, sys, time
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 path, observer_nx = sys.argv[1], int(sys.argv[2])
 md = read_model_description(path)
 vr = {v.name: v.valueReference for v in md.modelVariables}
-s = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier="PlateController", instanceName="b")
+unzip = extract(path)
+atexit.register(shutil.rmtree, unzip, True)  # the extraction goes with the process
+s = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier="PlateController", instanceName="b")
 s.instantiate()
 s.setupExperiment(startTime=0.0)
 s.setInteger([vr["observer_nx"]], [observer_nx])
@@ -57,7 +60,13 @@ def init_time(fmu: Path, cache: Path, observer_nx: int = 50) -> float:
 
 
 def step_times(fmu: Path, steps: int) -> dict:
-    from fmpy import extract, read_model_description
+    """Median doStep and exchange (set + doStep + get) of the controller FMU over ``steps`` steps (us)."""
+    with extracted(fmu) as unzip:
+        return _step_times(fmu, unzip, steps)
+
+
+def _step_times(fmu: Path, unzip: str, steps: int) -> dict:
+    from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
 
     md = read_model_description(str(fmu))
@@ -65,8 +74,7 @@ def step_times(fmu: Path, steps: int) -> dict:
     ns = sum(1 for v in md.modelVariables if v.name.startswith("w["))
     vin = [vr[f"{m}[{j + 1}]"] for m in MEASUREMENTS for j in range(ns)]
     vout = [vr[f"U{c}[{j + 1}]"] for c in (1, 2, 3) for j in range(ns)]
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)), modelIdentifier="PlateController",
-                  instanceName="bench")
+    s = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier="PlateController", instanceName="bench")
     s.instantiate()
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()

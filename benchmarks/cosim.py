@@ -52,6 +52,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from plate_studies.inprocess import run_inprocess  # noqa: E402
+from cosim.extraction import extracted  # noqa: E402
 from cosim.master import run_cosimulation  # noqa: E402
 from fmu_common.contract import LOADS  # noqa: E402
 from fmu_controller.controller import MEASUREMENTS, ControllerSettings, PlateControllerCore  # noqa: E402
@@ -151,12 +152,12 @@ def step_numerics_us(observer_nx: int, steps: int) -> dict:
     return {"plant_step_us": float(np.median(tp) * 1e6), "controller_step_us": float(np.median(tc) * 1e6)}
 
 
-def _slave(path: Path, name: str):
-    from fmpy import extract, read_model_description
+def _slave(path: Path, name: str, unzip: str):
+    from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
 
     md = read_model_description(str(path))
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier=name, instanceName="bench")
+    s = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=name, instanceName="bench")
     return s, {v.name: v.valueReference for v in md.modelVariables}
 
 
@@ -176,30 +177,36 @@ def exchange_us(fmus: dict, observer_nx: int, steps: int) -> dict:
     for label, name, ins, outs, params in (("plant", "ElasticPlate", names_u, names_in, {}),
                                            ("controller", "PlateController", names_in, names_u,
                                             {"observer_nx": observer_nx})):
-        s, vr = _slave(fmus[name], name)
-        s.instantiate()
-        s.setupExperiment(startTime=0.0)
-        for par, value in params.items():
-            s.setInteger([vr[par]], [value])
-        s.enterInitializationMode()
-        s.exitInitializationMode()
-        vin, bin_, nin = _buffers([vr[n] for n in ins])
-        vout, bout, _ = _buffers([vr[n] for n in outs])
-        samples = rng.normal(scale=1e-3, size=(16, len(ins)))
-        times = []
-        t = 0.0
-        for k in range(steps):
-            nin[:] = samples[k % 16]
-            a = time.perf_counter()
-            s.fmi2SetReal(s.component, vin, len(ins), bin_)
-            s.fmi2DoStep(s.component, t, 1e-3, 1)
-            s.fmi2GetReal(s.component, vout, len(outs), bout)
-            times.append(time.perf_counter() - a)
-            t += 1e-3
-        s.terminate()
-        s.freeInstance()
-        out[f"{label}_exchange_us"] = float(np.median(times) * 1e6)
+        with extracted(fmus[name]) as unzip:
+            out[f"{label}_exchange_us"] = _exchange_us(*_slave(fmus[name], name, unzip), ins, outs, params,
+                                                       rng.normal(scale=1e-3, size=(16, len(ins))), steps)
     return out
+
+
+def _exchange_us(s, vr: dict, ins: list[str], outs: list[str], params: dict, samples: np.ndarray,
+                 steps: int) -> float:
+    """Median of set inputs + doStep + get outputs on an initialized ``s`` (us); frees ``s``."""
+    s.instantiate()
+    s.setupExperiment(startTime=0.0)
+    for par, value in params.items():
+        s.setInteger([vr[par]], [value])
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    vin, bin_, nin = _buffers([vr[n] for n in ins])
+    vout, bout, _ = _buffers([vr[n] for n in outs])
+    times = []
+    t = 0.0
+    for k in range(steps):
+        nin[:] = samples[k % 16]
+        a = time.perf_counter()
+        s.fmi2SetReal(s.component, vin, len(ins), bin_)
+        s.fmi2DoStep(s.component, t, 1e-3, 1)
+        s.fmi2GetReal(s.component, vout, len(outs), bout)
+        times.append(time.perf_counter() - a)
+        t += 1e-3
+    s.terminate()
+    s.freeInstance()
+    return float(np.median(times) * 1e6)
 
 
 def _measure(fmus: dict, a: argparse.Namespace) -> dict:

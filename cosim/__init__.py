@@ -6,7 +6,8 @@
 - :mod:`cosim.results`: :class:`~cosim.results.CosimResult`, the recorded trajectories,
   and the indexed-name helpers (``U1[1..37]``);
 - :mod:`cosim.ssp`: the plate and its controller as an SSP 1.0 package (``python -m cosim.ssp``);
-- :mod:`cosim.describe`: Markdown tables of an FMU's variables (``python -m cosim.describe``).
+- :mod:`cosim.describe`: Markdown tables of an FMU's variables (``python -m cosim.describe``);
+- :mod:`cosim.extraction`: :func:`~cosim.extraction.extracted`, an FMU unpacked for a ``with`` block.
 
 The master knows nothing about plates; the plate's scenario, studies, sweeps and the
 in-process loop are in :mod:`plate_studies`.

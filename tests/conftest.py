@@ -7,10 +7,19 @@ options (Ns = 37, 5 field rows). Tests that need the real FMUs should use it
 rather than build their own copies. ``fallback_fmus``: the same two FMUs built with
 pythonfmu's entry library (``entry="pythonfmu"``, the build without a C compiler),
 once per session, for the tests that compare the two entry libraries.
+
+``_session_controller_cache`` (autouse): the controller's disk cache goes to a folder of
+the session, bounded by :data:`TEST_CACHE_MB`, unless ``FMU_CONTROLLER_CACHE`` is set.
+The suite then leaves nothing in the user's home, and a machine with little free disk
+runs it: unbounded, the suite wrote 125 MB of cache entries, keyed by the matrices of the
+many designs it builds (docs/speed.md, section 6; docs/hosts.md, section 7).
 """
 from __future__ import annotations
 
+import os
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -18,6 +27,40 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
+
+
+def _free_mb(path: str) -> float:
+    try:
+        return shutil.disk_usage(path).free / 1e6
+    except OSError:
+        return float("nan")
+
+
+def pytest_report_header(config):
+    """The free disk where the suite writes (its temporary folder), first and last in the output."""
+    return f"free disk in {tempfile.gettempdir()}: {_free_mb(tempfile.gettempdir()):.0f} MB"
+
+
+def pytest_terminal_summary(terminalreporter):
+    terminalreporter.write_line(pytest_report_header(None))
+
+
+#: The bound of the session's controller cache, in MB (``FMU_CONTROLLER_CACHE_MB``).
+TEST_CACHE_MB = 32
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _session_controller_cache(tmp_path_factory):
+    """Set ``FMU_CONTROLLER_CACHE`` (unless set) and ``FMU_CONTROLLER_CACHE_MB`` for the session.
+
+    Child processes inherit both through the environment.
+    """
+    patch = pytest.MonkeyPatch()
+    if not os.environ.get("FMU_CONTROLLER_CACHE"):
+        patch.setenv("FMU_CONTROLLER_CACHE", str(tmp_path_factory.mktemp("controller_cache")))
+    patch.setenv("FMU_CONTROLLER_CACHE_MB", str(TEST_CACHE_MB))
+    yield
+    patch.undo()
 
 
 @pytest.fixture(scope="session")

@@ -23,6 +23,26 @@ import numpy as np
 PlantValues = Mapping[str, "int | float | bool"]
 
 
+def libcosim_slave(fmu: str | Path, instance_name: str):
+    """A libcosim local slave of ``fmu``; RuntimeError, with libcosim's message, when it cannot be made.
+
+    libcosimpy hands a failed slave (a NULL pointer: the FMU could not be unpacked, for
+    instance on a full disk) to ``add_local_slave``, which then crashes the process
+    (seen with a full temporary folder); this turns that into an error of the test.
+    """
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    slave = CosimLocalSlave(fmu_path=str(fmu), instance_name=instance_name)
+    if not slave.ptr():
+        try:
+            from libcosimpy._internal import get_last_error_message
+            why = get_last_error_message()
+        except ImportError:  # a libcosimpy without it
+            why = "no message"
+        raise RuntimeError(f"libcosim cannot load {fmu}: {why}")
+    return slave
+
+
 def run_libcosim(fmus: Mapping[str, Path], step: float, times: Sequence[float],
                  plant_values: PlantValues | None = None) -> dict[float, dict[str, float]]:
     """Run the closed loop in libcosim; the plant's Real outputs at ``times``.
@@ -34,7 +54,6 @@ def run_libcosim(fmus: Mapping[str, Path], step: float, times: Sequence[float],
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimSlave import CosimLocalSlave
 
     log_output_level(CosimLogLevel.WARNING)
 
@@ -42,8 +61,7 @@ def run_libcosim(fmus: Mapping[str, Path], step: float, times: Sequence[float],
         return int(round(t * 1e9))
 
     ex = CosimExecution.from_step_size(ns(step))
-    index = {name: ex.add_local_slave(CosimLocalSlave(fmu_path=str(fmus[name]), instance_name=name))
-             for name in ("ElasticPlate", "PlateController")}
+    index = {name: ex.add_local_slave(libcosim_slave(fmus[name], name)) for name in ("ElasticPlate", "PlateController")}
     real = CosimVariableType.REAL.value
     variables = {name: [(v.name.decode(), v.reference, v.causality) for v in ex.slave_variables(i) if v.type == real]
                  for name, i in index.items()}

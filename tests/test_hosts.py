@@ -6,12 +6,14 @@ import subprocess
 import sys
 import textwrap
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from numpy.testing import assert_allclose
 
+from cosim.extraction import extracted
 from fmu_build import builder
 from fmu_build.fmi_variables import ALLOWED, variable_problems
 from fmu_common import PlateParameters
@@ -91,19 +93,20 @@ class _Controller(FmuInstance):
 
 def test_controller_fmu_gives_identical_loads_for_jittered_steps(project_fmus):
     path = project_fmus["PlateController"]
-    ctrl = (path, read_model_description(str(path)), extract(str(path)))
     k = np.arange(8000, 8060)    # past t = 8 s the step differences jitter
     jittered = list(zip(k * DT, (k + 1) * DT - k * DT))
     assert any(h != DT for _, h in jittered)
     meas = 1e-3 * np.random.default_rng(0).standard_normal((k.size, len(MEASUREMENTS) * NS))
     runs = {}
-    for name, steps in (("exact", [(t, DT) for t, _ in jittered]), ("jittered", jittered),
-                        ("other", [(t, DT * (1 + 1e-8)) for t, _ in jittered])):
-        inst = _Controller(ctrl, f"hosts-{name}")
-        try:
-            runs[name] = inst.run(meas, steps)
-        finally:
-            inst.free()
+    with extracted(path) as unzip:
+        ctrl = (path, read_model_description(str(path)), unzip)
+        for name, steps in (("exact", [(t, DT) for t, _ in jittered]), ("jittered", jittered),
+                            ("other", [(t, DT * (1 + 1e-8)) for t, _ in jittered])):
+            inst = _Controller(ctrl, f"hosts-{name}")
+            try:
+                runs[name] = inst.run(meas, steps)
+            finally:
+                inst.free()
     np.testing.assert_array_equal(runs["jittered"], runs["exact"])   # one process: bit for bit
     assert not np.array_equal(runs["other"], runs["exact"])          # a real change of step does re-discretize
 
@@ -159,26 +162,29 @@ def test_builder_refuses_a_model_description_that_breaks_the_table(project_fmus,
 LOAD_IN_LIBCOSIM = textwrap.dedent("""
     import sys
     from pathlib import Path
+    sys.path.insert(0, sys.argv[1])
+    from host_loops import libcosim_slave
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimSlave import CosimLocalSlave
     log_output_level(CosimLogLevel.WARNING)
     ex = CosimExecution.from_step_size(10**6)
-    for path in sys.argv[1:]:
-        ex.add_local_slave(CosimLocalSlave(fmu_path=path, instance_name=Path(path).stem))
+    for path in sys.argv[2:]:
+        ex.add_local_slave(libcosim_slave(path, Path(path).stem))
     print("loaded", ex.num_slaves())
 """)
 
 
 def libcosim_load_messages(paths) -> tuple[int, list[str]]:
-    """Load FMUs in libcosim in a fresh process; its return code and every warning or error line.
+    """Load FMUs in libcosim in a fresh process; its return code and every warning or error line
+    (and, when it failed, its last five lines).
 
     libcosim logs through boost.log to the process's standard streams, so both are read.
     """
-    proc = subprocess.run([sys.executable, "-c", LOAD_IN_LIBCOSIM, *map(str, paths)], capture_output=True,
-                          text=True, timeout=300)
+    proc = subprocess.run([sys.executable, "-c", LOAD_IN_LIBCOSIM, str(Path(__file__).parent), *map(str, paths)],
+                          capture_output=True, text=True, timeout=300)
     lines = (proc.stdout + proc.stderr).splitlines()
-    return proc.returncode, [ln for ln in lines if any(f"[{lv}]" in ln for lv in ("warning", "error", "fatal"))]
+    bad = [ln for ln in lines if any(f"[{lv}]" in ln for lv in ("warning", "error", "fatal"))]
+    return proc.returncode, bad + (lines[-5:] if proc.returncode != 0 else [])
 
 
 def test_libcosim_loads_both_fmus_without_a_warning(project_fmus):

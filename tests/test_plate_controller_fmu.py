@@ -7,9 +7,10 @@ import textwrap
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
+from cosim.extraction import extracted
 from fmu_controller.controller import MEASUREMENTS, ControllerSettings, PlateControllerCore
 from verification.modal_sim import RiemannPlant, paper_initial_state
 from fmu_controller.projection import StationTransform
@@ -26,7 +27,8 @@ FAST = {"N": 2, "observer_nx": 20, "kernel_dx": 0.04}
 def ctrl(project_fmus):
     path = project_fmus["PlateController"]
     md = read_model_description(str(path))
-    return path, md, extract(str(path))
+    with extracted(path) as unzip:
+        yield path, md, unzip
 
 
 class Instance(FmuInstance):
@@ -212,6 +214,8 @@ def test_nan_measurement_fails_the_step_with_a_logged_message(ctrl, name):
 
 
 _BAD_CHILD = textwrap.dedent("""
+    import atexit
+    import shutil
     import sys
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
@@ -221,7 +225,9 @@ _BAD_CHILD = textwrap.dedent("""
     log = []
     def logger(env, inst, status, cat, msg):
         log.append(msg.decode() if isinstance(msg, bytes) else str(msg))
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier="PlateController",
+    unzip = extract(path)
+    atexit.register(shutil.rmtree, unzip, True)  # the extraction goes with the process
+    s = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier="PlateController",
                   instanceName="bad", fmiCallLogger=None)
     s.instantiate(loggingOn=True)
     s.setupExperiment(startTime=0.0)
