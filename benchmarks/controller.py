@@ -31,15 +31,14 @@ from cosim.extraction import extracted  # noqa: E402
 from fmu_controller.controller import MEASUREMENTS  # noqa: E402
 
 _INIT_CHILD = """
-import atexit, shutil, sys, time
-from fmpy import extract, read_model_description
+import sys, time
+from cosim.extraction import extracted_until_exit
+from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 path, observer_nx = sys.argv[1], int(sys.argv[2])
 md = read_model_description(path)
 vr = {v.name: v.valueReference for v in md.modelVariables}
-unzip = extract(path)
-atexit.register(shutil.rmtree, unzip, True)  # the extraction goes with the process
-s = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier="PlateController", instanceName="b")
+s = FMU2Slave(guid=md.guid, unzipDirectory=extracted_until_exit(path), modelIdentifier="PlateController", instanceName="b")
 s.instantiate()
 s.setupExperiment(startTime=0.0)
 s.setInteger([vr["observer_nx"]], [observer_nx])

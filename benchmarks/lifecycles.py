@@ -36,16 +36,15 @@ from fmu_build import fmus_or_build  # noqa: E402
 __all__ = ["cycles_rss", "main"]
 
 _CHILD = r"""
-import atexit, gc, json, shutil, sys
+import gc, json, sys
 sys.path.insert(0, sys.argv[1])
-from fmpy import extract, read_model_description
+from cosim.extraction import extracted_until_exit
+from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 from plate_studies.endurance import rss_mb
 fmu, name, cycles = sys.argv[2], sys.argv[3], int(sys.argv[4])
 md = read_model_description(fmu)
-unzip = extract(fmu)
-atexit.register(shutil.rmtree, unzip, True)  # the extraction goes with the process
-s = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=name, instanceName="cycle")
+s = FMU2Slave(guid=md.guid, unzipDirectory=extracted_until_exit(fmu), modelIdentifier=name, instanceName="cycle")
 gc.disable()
 rss = []
 for _ in range(cycles):  # the library stays loaded: fmpy's own objects of a load are cyclic

@@ -8,12 +8,13 @@ folder is removed, so the folder can go as soon as the block ends.
 """
 from __future__ import annotations
 
+import atexit
 import contextlib
 import shutil
 from pathlib import Path
 from typing import Iterator
 
-__all__ = ["extracted"]
+__all__ = ["extracted", "extracted_until_exit"]
 
 
 @contextlib.contextmanager
@@ -37,3 +38,16 @@ def extracted(fmu: str | Path) -> Iterator[str]:
         yield unzip
     finally:
         shutil.rmtree(unzip, ignore_errors=True)
+
+
+def extracted_until_exit(fmu: str | Path) -> str:
+    """Unpack ``fmu`` into a new temporary folder, removed when the process exits.
+
+    For a script whose instances live until its end (a child process of a test or a
+    benchmark), where a ``with`` block would span the whole script.
+    """
+    from fmpy import extract
+
+    unzip = extract(str(fmu))
+    atexit.register(shutil.rmtree, unzip, True)
+    return unzip

@@ -259,14 +259,14 @@ def test_nan_input_discards_the_step_and_keeps_the_state(md, unzipped):
 
 
 _BAD_PARAMETER_CHILD = r"""
-import atexit, json, shutil, sys
+import json, sys
 sys.path.insert(0, sys.argv[1])
 from test_elastic_plate_fmu import LOG, Plate
-from fmpy import extract, read_model_description
+from cosim.extraction import extracted_until_exit
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 md = read_model_description(sys.argv[2])
-unzipped = extract(sys.argv[2])
-atexit.register(shutil.rmtree, unzipped, True)  # the extraction goes with the process
+unzipped = extracted_until_exit(sys.argv[2])
 out = {}
 for name, value in json.loads(sys.argv[3]):
     plate = Plate(md, unzipped, "bad_" + name, {name: value}, init=False)

@@ -256,15 +256,13 @@ def test_plant_state_of_another_grid_is_refused_naming_it(unzipped, callbacks):
 
 # ----------------------------------------------------------------------------- exit status, fmpy
 _FMPY_CHILD = textwrap.dedent("""
-    import atexit
     import sys
     sys.path.insert(0, sys.argv[1])
     from fmpy.fmi1 import FMICallException
+    from cosim.extraction import extracted_until_exit
     import test_fmi_hardening as T
-    unz = {n: (T.read_model_description(p), T.extract(p)) for n, p in zip(("ElasticPlate", "PlateController"),
-                                                                         sys.argv[2:4])}
-    for _, unzip in unz.values():  # the extractions go with the process
-        atexit.register(T.shutil.rmtree, unzip, True)
+    unz = {n: (T.read_model_description(p), extracted_until_exit(p))
+           for n, p in zip(("ElasticPlate", "PlateController"), sys.argv[2:4])}
     cb = T.fmu_logging.callbacks()
     bad = {"ElasticPlate": {"eps": -1.0}, "PlateController": {"delta2": 0.0}}
     for name in ("ElasticPlate", "PlateController"):

@@ -214,10 +214,9 @@ def test_nan_measurement_fails_the_step_with_a_logged_message(ctrl, name):
 
 
 _BAD_CHILD = textwrap.dedent("""
-    import atexit
-    import shutil
     import sys
-    from fmpy import extract, read_model_description
+    from cosim.extraction import extracted_until_exit
+    from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
     path, name, value = sys.argv[1], sys.argv[2], float(sys.argv[3])
     md = read_model_description(path)
@@ -225,9 +224,7 @@ _BAD_CHILD = textwrap.dedent("""
     log = []
     def logger(env, inst, status, cat, msg):
         log.append(msg.decode() if isinstance(msg, bytes) else str(msg))
-    unzip = extract(path)
-    atexit.register(shutil.rmtree, unzip, True)  # the extraction goes with the process
-    s = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier="PlateController",
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extracted_until_exit(path), modelIdentifier="PlateController",
                   instanceName="bad", fmiCallLogger=None)
     s.instantiate(loggingOn=True)
     s.setupExperiment(startTime=0.0)
