@@ -349,32 +349,34 @@ static PyObject *slave_module_name(const char *resources)
    kept in sys.modules under ENTRY_REGISTRY, because every extraction of an FMU loads its own
    copy of this library (whose statics are its own) while builds share the interpreter.
    The key is the build's resources/build_info.json (its input hash covers the build options,
-   the slave script and the packages). The first build of a module imports it under its own
-   name (sys.modules[name], as pythonfmu's findClass leaves it); another build of the same
-   module (other --stations, say) loads its own copy from its own folder under a name of its
-   own, so that it reads its own build_config.json: with one module for both, the second
+   the slave script and the packages). A build uses sys.modules[name] when that module comes
+   from a folder with the same build info (the first build imports it there, as pythonfmu's
+   findClass leaves it); any other build of the module (other --stations, or a module that
+   another build or entry library put there) loads its own copy from its own folder under a
+   name of its own, so that it reads its own build_config.json: with one module for both, the second
    plate ran with the first one's stations and its outputs were wrong (docs/fmi_hardening.md,
    "Entry library and libpython"). Two extractions of one build share one class: the module
    is never executed again for them (no findClass leak). */
 #define ENTRY_REGISTRY "_fmi2_python_entry_1"
 static const char registry_source[] =
-    "import importlib, importlib.util, os, sys\n"
+    "import hashlib, importlib, importlib.util, os, sys\n"
     "classes = {}\n"
-    "def slave_class(resources, module, cls):\n"
+    "def build_info(folder):\n"
     "    try:\n"
-    "        with open(os.path.join(resources, 'build_info.json'), 'rb') as f:\n"
-    "            key = (module, f.read())\n"
+    "        with open(os.path.join(folder, 'build_info.json'), 'rb') as f:\n"
+    "            return f.read()\n"
     "    except OSError:\n"
-    "        key = (module, b'')\n"
+    "        return b''\n"
+    "def slave_class(resources, module, cls):\n"
+    "    key = (module, build_info(resources))\n"
     "    found = classes.get(key)\n"
     "    if found is not None:\n"
     "        return found\n"
     "    if resources not in sys.path:\n"
     "        sys.path.insert(0, resources)\n"
-    "    if not any(k[0] == module for k in classes):\n"
-    "        mod = importlib.import_module(module)\n"
-    "    else:\n"
-    "        name = '%s__build%d' % (module, len(classes))\n"
+    "    mod = sys.modules.get(module) or importlib.import_module(module)\n"
+    "    if build_info(os.path.dirname(getattr(mod, '__file__', None) or '')) != key[1]:\n"
+    "        name = '%s__%s' % (module, hashlib.sha256(key[1]).hexdigest()[:16])\n"
     "        spec = importlib.util.spec_from_file_location(name, os.path.join(resources, module + '.py'))\n"
     "        mod = importlib.util.module_from_spec(spec)\n"
     "        sys.modules[name] = mod\n"
