@@ -84,37 +84,34 @@ def test_instantiate_and_free_cycles_keep_the_shim_builds_memory_flat(project_fm
         assert res["growth_mb"] < 1.0, (name, res["growth_mb"], res["slope_kb_per_cycle"])
 
 
-_PAIRS_CHILD = r"""
+_PLATES_CHILD = r"""
 import json, sys
-sys.path.insert(0, sys.argv[1])
-from cosim.master import run_cosimulation
-last = None
-for plant, controller in zip(sys.argv[2::2], sys.argv[3::2]):
-    res = run_cosimulation(plant, controller, stop=0.05, step=1e-3, record=["energy", "w[5]", "U1[5]"],
-                           record_every=10, progress=False)
-    last = res.values.tolist()
-print(json.dumps(last))
+from fmpy import simulate_fmu
+for path in sys.argv[1:]:  # in turn, in this one process; the outputs of the last
+    res = simulate_fmu(path, stop_time=0.05, step_size=1e-3, output_interval=1e-2,
+                       output=["energy", "w[5]", "beta_x[3]"])
+print(json.dumps([[float(v) for v in row] for row in res.tolist()]))
 """
 
 
-def _pairs_in_one_process(*pairs) -> list:
+def _plates_in_one_process(*plates: Path) -> list:
     import json
     import subprocess
 
-    args = [str(p[name]) for p in pairs for name in ("ElasticPlate", "PlateController")]
-    proc = subprocess.run([sys.executable, "-c", _PAIRS_CHILD, str(REPO), *args], capture_output=True, text=True,
+    proc = subprocess.run([sys.executable, "-c", _PLATES_CHILD, *map(str, plates)], capture_output=True, text=True,
                           timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.slow  # a build of the pair at 9 stations and three child processes
+@pytest.mark.slow  # a plate build at 9 stations and three child processes
 def test_a_second_build_in_one_process_runs_with_its_own_configuration(project_fmus, tmp_path):
-    """Two builds of one FMU (37 and 9 stations) in one process: the second runs as alone.
+    """Two builds of the plate (37 and 9 stations) in one process: the second runs as alone.
 
     The entry library keeps one slave class per build; with one per module name, the
     9-station plate ran with the 37-station configuration (w[5] = 0, a negative energy).
-    The two runs are two processes of one machine, so 1e-12 of each column's largest
+    Both FMUs take the same path (``slave_class`` in ``shim/fmi2_python.c``), so the plate
+    stands for both. The runs are processes of one machine: 1e-12 of each column's largest
     value, against an O(1) difference when the configuration is the other build's.
     """
     import numpy as np
@@ -124,9 +121,9 @@ def test_a_second_build_in_one_process_runs_with_its_own_configuration(project_f
 
     if _entry(project_fmus["ElasticPlate"]) != "shim":
         pytest.skip("no C compiler or Python.h: the project's FMUs are the fallback build")
-    nine = {name: Path(p) for name, p in builder.build(tmp_path / "ns9", stations=9, quiet=True).items()}
-    alone = np.array(_pairs_in_one_process(nine))
-    second = np.array(_pairs_in_one_process(project_fmus, nine))
-    default = np.array(_pairs_in_one_process(project_fmus))
+    nine = builder.build_named("ElasticPlate", tmp_path / "ns9", stations=9)
+    alone = np.array(_plates_in_one_process(nine))
+    second = np.array(_plates_in_one_process(project_fmus["ElasticPlate"], nine))
+    default = np.array(_plates_in_one_process(project_fmus["ElasticPlate"]))
     assert np.abs(alone - default).max() > 1e-3 * np.abs(default).max()  # the two builds differ
     assert_allclose(second, alone, rtol=0, atol=1e-12 * np.abs(alone).max(axis=0).max())
