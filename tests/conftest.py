@@ -8,11 +8,12 @@ rather than build their own copies. ``fallback_fmus``: the same two FMUs built w
 pythonfmu's entry library (``entry="pythonfmu"``, the build without a C compiler),
 once per session, for the tests that compare the two entry libraries.
 
-``_session_controller_cache`` (autouse): the controller's disk cache goes to a folder of
-the session, bounded by :data:`TEST_CACHE_MB`, unless ``FMU_CONTROLLER_CACHE`` is set.
-The suite then leaves nothing in the user's home, and a machine with little free disk
-runs it: unbounded, the suite wrote 125 MB of cache entries, keyed by the matrices of the
-many designs it builds (docs/speed.md, section 6; docs/hosts.md, section 7).
+``_tests_controller_cache`` (autouse): the controller's disk cache goes to a folder of the
+tests' own, :data:`TEST_CACHE_DIR`, bounded by :data:`TEST_CACHE_MB`, unless
+``FMU_CONTROLLER_CACHE`` is set. A machine with little free disk then runs the suite:
+unbounded, it wrote 125 MB of cache entries, keyed by the matrices of the many designs it
+builds (docs/speed.md, section 6; docs/hosts.md, section 7). The folder outlives the
+session, so a second run starts warm (the fast lane: 100 s cold, 90 s warm).
 """
 from __future__ import annotations
 
@@ -45,19 +46,22 @@ def pytest_terminal_summary(terminalreporter):
     terminalreporter.write_line(pytest_report_header(None))
 
 
-#: The bound of the session's controller cache, in MB (``FMU_CONTROLLER_CACHE_MB``).
+#: The tests' controller cache, apart from the user's (``~/.cache/fmu_controller``).
+TEST_CACHE_DIR = Path.home() / ".cache" / "fmu_controller_tests"
+#: Its bound in MB (``FMU_CONTROLLER_CACHE_MB``).
 TEST_CACHE_MB = 32
 
 
 @pytest.fixture(scope="session", autouse=True)
-def _session_controller_cache(tmp_path_factory):
+def _tests_controller_cache():
     """Set ``FMU_CONTROLLER_CACHE`` (unless set) and ``FMU_CONTROLLER_CACHE_MB`` for the session.
 
-    Child processes inherit both through the environment.
+    Child processes inherit both through the environment. An unwritable home only costs
+    the recomputation (``fmu_controller.cache``).
     """
     patch = pytest.MonkeyPatch()
     if not os.environ.get("FMU_CONTROLLER_CACHE"):
-        patch.setenv("FMU_CONTROLLER_CACHE", str(tmp_path_factory.mktemp("controller_cache")))
+        patch.setenv("FMU_CONTROLLER_CACHE", str(TEST_CACHE_DIR))
     patch.setenv("FMU_CONTROLLER_CACHE_MB", str(TEST_CACHE_MB))
     yield
     patch.undo()
