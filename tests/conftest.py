@@ -46,8 +46,15 @@ def pytest_terminal_summary(terminalreporter):
     terminalreporter.write_line(pytest_report_header(None))
 
 
+def _home() -> Path:
+    try:
+        return Path.home()
+    except RuntimeError:  # no HOME and no password entry
+        return Path(tempfile.gettempdir())
+
+
 #: The tests' controller cache, apart from the user's (``~/.cache/fmu_controller``).
-TEST_CACHE_DIR = Path.home() / ".cache" / "fmu_controller_tests"
+TEST_CACHE_DIR = _home() / ".cache" / "fmu_controller_tests"
 #: Its bound in MB (``FMU_CONTROLLER_CACHE_MB``).
 TEST_CACHE_MB = 32
 
