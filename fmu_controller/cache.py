@@ -17,21 +17,35 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import tempfile
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-__all__ = ["DEFAULT_CACHE_MB", "default_cache_dir", "cache_limit_bytes", "cache_key", "cached_arrays", "trim_cache"]
+__all__ = ["DEFAULT_CACHE_MB", "user_cache_root", "default_cache_dir", "cache_limit_bytes", "cache_key", "cached_arrays", "trim_cache"]
 
 #: The cache folder's bound in megabytes when ``$FMU_CONTROLLER_CACHE_MB`` is not set.
 DEFAULT_CACHE_MB = 512.0
 
 
+def user_cache_root() -> Path:
+    """``~/.cache``, or the temporary folder's when the home cannot be determined.
+
+    A process without ``HOME`` and without a password entry (some containers) makes
+    ``Path.home()`` raise; a cache location must not stop an FMU.
+    """
+    try:
+        home = Path.home()
+    except RuntimeError:
+        home = Path(tempfile.gettempdir())
+    return home / ".cache"
+
+
 def default_cache_dir() -> Path:
-    """``$FMU_CONTROLLER_CACHE`` or ``~/.cache/fmu_controller``."""
+    """``$FMU_CONTROLLER_CACHE`` or ``fmu_controller`` in :func:`user_cache_root`."""
     env = os.environ.get("FMU_CONTROLLER_CACHE")
-    return Path(env) if env else Path.home() / ".cache" / "fmu_controller"
+    return Path(env) if env else user_cache_root() / "fmu_controller"
 
 
 def cache_limit_bytes() -> int:

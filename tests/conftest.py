@@ -29,6 +29,8 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from fmu_controller.cache import user_cache_root  # noqa: E402 - after the repository is on the path
+
 
 def _free_mb(path: str) -> float:
     try:
@@ -46,15 +48,8 @@ def pytest_terminal_summary(terminalreporter):
     terminalreporter.write_line(pytest_report_header(None))
 
 
-def _home() -> Path:
-    try:
-        return Path.home()
-    except RuntimeError:  # no HOME and no password entry
-        return Path(tempfile.gettempdir())
-
-
-#: The tests' controller cache, apart from the user's (``~/.cache/fmu_controller``).
-TEST_CACHE_DIR = _home() / ".cache" / "fmu_controller_tests"
+#: The tests' controller cache, beside the user's (``~/.cache/fmu_controller``).
+TEST_CACHE_DIR = user_cache_root() / "fmu_controller_tests"
 #: Its bound in MB (``FMU_CONTROLLER_CACHE_MB``).
 TEST_CACHE_MB = 32
 

@@ -65,3 +65,14 @@ def test_a_read_is_a_use_and_the_bound_holds_after_each_write(tmp_path, monkeypa
 def test_a_bad_bound_in_the_environment_is_the_default(monkeypatch, value):
     monkeypatch.setenv("FMU_CONTROLLER_CACHE_MB", value)
     assert cache.cache_limit_bytes() == int(cache.DEFAULT_CACHE_MB * 1e6)
+
+
+def test_the_cache_root_is_the_temporary_folder_without_a_home(monkeypatch, tmp_path):
+    def no_home():
+        raise RuntimeError("Could not determine home directory.")
+
+    monkeypatch.setattr(cache.Path, "home", staticmethod(no_home))
+    monkeypatch.setattr(cache.tempfile, "gettempdir", lambda: str(tmp_path))
+    monkeypatch.delenv("FMU_CONTROLLER_CACHE", raising=False)
+    assert cache.user_cache_root() == tmp_path / ".cache"
+    assert cache.default_cache_dir() == tmp_path / ".cache" / "fmu_controller"
