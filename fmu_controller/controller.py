@@ -43,6 +43,7 @@ from .observer_kernels import ObserverDesign
 from .edge_extrapolation import check_order
 from .output_feedback import OutputFeedback
 from .projection import StationTransform
+from .live_states import ModeCouplings
 from .realization import make_step
 from .state_feedback import StateFeedbackLaw
 
@@ -248,6 +249,7 @@ class PlateControllerCore:
         # the paper's design reads the nine free-edge rows only (the same product as before)
         self._rows = len(MEASUREMENTS) if nm == 10 else len(EDGE_MEASUREMENTS)
         self._meas_map = P[:, :, :self._rows].reshape(M * nm, self._rows * ns)
+        self._couplings = self._mode_couplings(P[:, :, :self._rows])
         Q = np.zeros((3, ns, M, 3))
         # The plant interpolates the loads linearly between stations: that turns a sampled
         # mode n into the mode times sinc^2(k h/2) (h the station spacing) plus aliases far
@@ -260,11 +262,28 @@ class PlateControllerCore:
         Q[2, :, :, 2] = tr.cos_synthesis / g
         self._load_map = Q.reshape(3 * ns, M * 3)
 
+    def _mode_couplings(self, P: np.ndarray) -> list[ModeCouplings]:
+        """What the core adds around each mode's step (:mod:`fmu_controller.live_states`):
+        the measurements the stations reach (non-zero rows of ``P``), the held loads in
+        ``Y(1)`` and the order-3 term."""
+        M, nm = P.shape[:2]
+        y_from_U = np.zeros((nm, 3), bool)
+        if nm == 10:
+            y_from_U[6:9] = np.diag(self._y1_load != 0)
+        out = []
+        for k in range(M):
+            U_from_y = np.zeros((3, nm), bool)
+            if self._G2 is not None:
+                U_from_y[:, 6:10] = self._G2[k] != 0
+            out.append(ModeCouplings(P[k].reshape(nm, -1).any(axis=1), y_from_U, U_from_y))
+        return out
+
     # ------------------------------------------------------------------ state
     @blas_single
     def reset(self) -> None:
         """Observers at zero, no sample seen yet, loads zero."""
-        self._step = make_step(self.modes, self.settings.control_enabled, self.settings.step_realization)
+        self._step = make_step(self.modes, self.settings.control_enabled, self.settings.step_realization,
+                               self._couplings)
         self._U = np.zeros((len(self.modes), 3))
         self._edge_before = np.zeros((len(self.modes), 4))   # Y(1), alpha(1) of the sample before the last
         self.started = False
@@ -303,7 +322,8 @@ class PlateControllerCore:
         for m in self.modes:
             m.observer.discretize(self.dt, m.observer.hold)
             m._build_step()
-        self._step = make_step(self.modes, self.settings.control_enabled, self.settings.step_realization)
+        self._step = make_step(self.modes, self.settings.control_enabled, self.settings.step_realization,
+                               self._couplings)
         self._step.load(s, y)
 
     # ------------------------------------------------------------------ measurements

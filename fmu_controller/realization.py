@@ -22,6 +22,7 @@ from scipy.linalg.blas import dtrmv as _trmv
 from fmu_common.parameters import ParameterError
 
 from .cache import cache_key, cached_arrays
+from .live_states import ModeCouplings, live_states
 
 __all__ = ["DenseStep", "SchurStep", "make_step"]
 
@@ -129,42 +130,67 @@ class SchurStep(_Step):
     ``Q`` is orthogonal, so nothing is lost to conditioning, unlike an eigenbasis
     (``docs/speed.md``, section 2).
 
+    With ``couplings``, a mode whose inputs reach only some of its states
+    (:mod:`fmu_controller.live_states`: mode 0's sine fields) steps those alone: its
+    row of the state is ``[zero padding; U+ slot; w_live; v]``, so that ``v`` sits where
+    the other modes have it and one ``dtrmv`` runs on the row from the slot on
+    (``docs/speed.md`` section 8). The state's ``w`` part (:meth:`get_state`) is then the
+    row's columns ``3 .. 3 + n`` whatever they hold, and ``Q`` maps it to the full
+    observer state with zeros for the states no input reaches.
+
     Parameters
     ----------
     feedbacks, control
         As :class:`_Step`.
+    couplings : list of ModeCouplings, optional
+        Per mode, what the core adds around the step; None: every state is stepped.
     """
 
     kind = "schur"
 
-    def __init__(self, feedbacks: list, control: bool = True) -> None:
+    def __init__(self, feedbacks: list, control: bool = True, couplings: list[ModeCouplings] | None = None) -> None:
         super().__init__(feedbacks, control)
         M, n, m = len(feedbacks), self.n, self.m
-        nv = 2 * m + 3
-        self._N = 3 + n + nv
+        if couplings is not None and len(couplings) != M:
+            raise ParameterError(f"{len(couplings)} mode couplings for {M} modes")
+        self._N = 3 + n + 2 * m + 3
         self._A: list[np.ndarray] = []
+        self._start = np.zeros(M, dtype=np.intp)     # where each mode's U+ slot is
         self._Q = np.zeros((M, n, n))
         self._sub = np.zeros((M, n - 1))            # the bumps below the diagonal of T
         for k, of in enumerate(feedbacks):
             d = _split(of)
-            T, Q = _schur(d["Phi"], of.observer._cache_dir)
-            Bw = Q.T @ np.hstack([d["B0"], d["B1"], d["BU"]])
-            A = np.zeros((self._N, self._N), order="F")  # dtrmv reads the upper triangle by columns
-            A[3:3 + n, 3:3 + n] = np.triu(T)
-            A[3:3 + n, 3 + n:] = Bw
-            A[3 + n:, 3 + n:] = np.eye(nv)
-            if self.control:
-                K = d["Gs"] @ Q
-                A[:3, 3:3 + n] = K @ T
-                A[:3, 3 + n:] = K @ Bw + np.hstack([d["Dp"], d["Dn"], np.zeros((3, 3))])
-            self._sub[k] = np.diagonal(T, -1)
+            live = np.ones(n, bool) if couplings is None else live_states(d, couplings[k], self.control)
+            A, T, Q = self._mode_matrix(d, live, of.observer._cache_dir)
+            off = n - int(live.sum())                # the slot's column in the row
+            self._start[k] = off
+            self._sub[k, off:] = np.diagonal(T, -1)
+            self._Q[k][np.ix_(live, np.arange(off, n))] = Q   # w columns 3 + off .. 3 + n
             self._A.append(A)
-            self._Q[k] = Q
         self._x = np.zeros((M, self._N))             # rows are contiguous: dtrmv works in place
+        self._u_at = (np.arange(M) * self._N + self._start)[:, None] + np.arange(3)
+        self._rows = [self._x[k, off:] for k, off in enumerate(self._start)]   # what each dtrmv runs on
         self._w = self._x[:, 3:3 + n]
         self._yp = self._x[:, 3 + n:3 + n + m]
         self._yn = self._x[:, 3 + n + m:3 + n + 2 * m]
         self._u = self._x[:, 3 + n + 2 * m:]
+
+    def _mode_matrix(self, d: dict, live: np.ndarray, cache_dir) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The mode's upper-triangular step matrix on its live states, with ``T`` and ``Q``."""
+        nl, nv = int(live.sum()), 2 * self.m + 3
+        Phi = d["Phi"][np.ix_(live, live)]
+        T, Q = _schur(Phi, cache_dir)
+        Bw = Q.T @ np.hstack([d["B0"], d["B1"], d["BU"]])[live]
+        N = 3 + nl + nv
+        A = np.zeros((N, N), order="F")             # dtrmv reads the upper triangle by columns
+        A[3:3 + nl, 3:3 + nl] = np.triu(T)
+        A[3:3 + nl, 3 + nl:] = Bw
+        A[3 + nl:, 3 + nl:] = np.eye(nv)
+        if self.control:
+            K = d["Gs"][:, live] @ Q
+            A[:3, 3:3 + nl] = K @ T
+            A[:3, 3 + nl:] = K @ Bw + np.hstack([d["Dp"], d["Dn"], np.zeros((3, 3))])
+        return A, T, Q
 
     # ------------------------------------------------------------------ state
     def load(self, s: np.ndarray, y: np.ndarray) -> None:
@@ -194,11 +220,11 @@ class SchurStep(_Step):
         self._yn[:] = y_new
         self._u[:] = U
         bump = self._sub * w[:, :-1]
-        for k, A in enumerate(self._A):
-            _trmv(A, x[k], overwrite_x=1)
+        for A, row in zip(self._A, self._rows):
+            _trmv(A, row, overwrite_x=1)
         w[:, 1:] += bump
         self._yp[:] = y_new
-        return x[:, :3].copy()
+        return np.take(x, self._u_at)
 
 
 def _schur(Phi: np.ndarray, cache_dir) -> tuple[np.ndarray, np.ndarray]:
@@ -208,10 +234,12 @@ def _schur(Phi: np.ndarray, cache_dir) -> tuple[np.ndarray, np.ndarray]:
     return z["T"], z["Q"]
 
 
-def make_step(feedbacks: list, control: bool, kind: str) -> DenseStep | SchurStep:
-    """The realization ``kind`` ("schur" or "dense") of the modes' steps."""
+def make_step(feedbacks: list, control: bool, kind: str,
+              couplings: list[ModeCouplings] | None = None) -> DenseStep | SchurStep:
+    """The realization ``kind`` ("schur" or "dense") of the modes' steps; ``couplings``
+    lets the Schur realization step only the states the inputs reach (:class:`SchurStep`)."""
     if kind == "schur":
-        return SchurStep(feedbacks, control)
+        return SchurStep(feedbacks, control, couplings)
     if kind == "dense":
         return DenseStep(feedbacks, control)
     raise ParameterError(f"step realization {kind!r} must be 'schur' or 'dense'")

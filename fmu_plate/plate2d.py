@@ -66,6 +66,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
+from .edge_traces import TracePlan, block_index, driven_blocks, plan_traces
 from .load_band import LOAD_BANDWIDTH, check_load_bandwidth, driven_modes
 from .station_loads import TRIGONOMETRIC_LOADS, station_interpolation
 from .resolved_modes import SPEED_TOLERANCE, check_speed_tolerance, first_unresolved_ranks, speed_resolved
@@ -493,7 +494,8 @@ class PlateState:
     """State of the plate: time and modal coordinates (see :class:`PlateModel`).
 
     ``z[b, m]`` is the coordinate of the m-th kept eigenmode of x-block b. Treat it
-    as immutable: :meth:`PlateModel.step` returns a new state.
+    as immutable: :meth:`PlateModel.step` returns a new state, whose ``z`` is read-only
+    (the model keeps the plan of its edge traces for it, ``docs/speed.md`` section 7).
     """
 
     t: float
@@ -703,6 +705,8 @@ class PlateModel:
             vars(self).update(shared)
         self._step_cache: dict[tuple[int, float], tuple[np.ndarray, np.ndarray]] = {}
         self._field_cache: dict[bytes, np.ndarray] = {}
+        self._trace_plans: OrderedDict[bytes, TracePlan] = OrderedDict()
+        self._last_traced: tuple[np.ndarray, TracePlan] | None = None   # the state step returned, its plan
 
     # ------------------------------------------------------------------ set-up
     def block_matrices(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -900,7 +904,13 @@ class PlateModel:
         My = self.ymat.M
         T_sin = S.T @ My @ I_sin
         T_cos = Cc.T @ My @ I_cos
-        self._T_load = np.stack([T_sin[kidx], T_sin[kidx], T_cos[kidx]])   # U1, U2 sine; U3 cosine
+        T_load = np.stack([T_sin[kidx], T_sin[kidx], T_cos[kidx]])   # U1, U2 sine; U3 cosine
+        # rows of blocks beyond the loads' reach are rounding: exactly zero (docs/speed.md section 7)
+        reached = driven_blocks(T_load)
+        T_load[:, ~reached] = 0.0
+        self._T_load = T_load
+        self._reached = block_index(np.flatnonzero(reached))
+        self._T_reached = np.ascontiguousarray(T_load[:, self._reached])
 
     def _build_edge_maps(self) -> None:
         """Reconstruction rows of the edge traces (part of the shared decomposition).
@@ -923,6 +933,10 @@ class PlateModel:
         rates[..., 0::2] = c_lam.real
         rates[..., 1::2] = -c_lam.imag
         self._W_edge = np.ascontiguousarray(np.concatenate([Cq, rates], axis=1))   # (blocks, 12, 2 m)
+        # the modes the loads can change; the traces skip the others where they are zero
+        reached = np.zeros(len(self.blocks), bool)
+        reached[self._reached] = True
+        self._reach = (self._gain != 0).any(axis=-1) & reached[:, None]
         # alpha_y on the edge: the L2 projection of d/dy of the sine-space trace onto the
         # cosine space is diagonal in k (self._dy)
         self._edge_station_map = np.vstack([self._S_st, self._C_st, self._C_st * self._dy])
@@ -1150,6 +1164,7 @@ class PlateModel:
         step within rounding of a cached sub-step (``same_step``) reuses that entry,
         so a jittered host step that is no multiple of ``dt_max`` costs no new
         factors either (it then differs from the exact step by the jitter, 1e-12).
+        The input gains are those of the blocks the loads reach (``self._reached``).
         """
         m, h = substeps(dt, self.dt_max)
         cached = self._step_cache.get((m, h))
@@ -1168,6 +1183,7 @@ class PlateModel:
             small = np.abs(one_minus) <= 1e-14
             geo = np.where(small, m, (1.0 - Rm) / np.where(small, 1.0, one_minus))
             R, G = Rm, geo[..., None] * G
+        G = G[self._reached]   # the other blocks' loads are zero (_build_transforms)
         G_re = np.empty((G.shape[0], 2 * G.shape[1], 3))
         G_re[:, 0::2] = G.real
         G_re[:, 1::2] = G.imag
@@ -1183,9 +1199,15 @@ class PlateModel:
         Returns None when all three are None. Raises :class:`PlateInputError` for
         a wrong shape or a NaN/Inf entry (naming the first bad entry, 1-based).
         """
-        return self._loads(U1, U2, U3)
+        u = self._loads(U1, U2, U3)
+        if u is None:
+            return None
+        out = np.zeros((len(self.blocks), 3))
+        out[self._reached] = u
+        return out
 
     def _loads(self, U1, U2, U3) -> np.ndarray | None:
+        """:meth:`loads` of the blocks the loads reach (``self._reached``) only."""
         if U1 is None and U2 is None and U3 is None:
             return None
         ns = self.grid.stations
@@ -1202,7 +1224,7 @@ class PlateModel:
         if not self._all_blocks and U.any():
             raise PlateInputError("non-zero inputs reach transform indices that this reduced model does not build")
         # one stacked product: U1, U2 on the sine space, U3 on the cosine space
-        return np.matmul(self._T_load, U[:, :, None])[..., 0].T
+        return np.matmul(self._T_reached, U[:, :, None])[..., 0].T
 
     @blas_single
     def step(
@@ -1239,9 +1261,11 @@ class PlateModel:
         if state.z.shape != self._lam.shape:
             raise PlateInputError(f"state has shape {state.z.shape}, expected {self._lam.shape}")
         R, G = self._step_factors(dt)
+        plan = self._trace_plan(state.z)
         z = R * state.z
         if u is not None:
-            z.view(float)[...] += np.matmul(G, u[..., None])[..., 0]
+            reached = self._reached   # G and u are those blocks' (_step_factors, _loads)
+            z.view(float)[reached] += np.matmul(G, u[..., None])[..., 0]
         norm2 = np.vdot(z, z).real
         if not norm2 <= self.blowup_limit**2:  # False for NaN as well
             shown = f"{math.sqrt(norm2):.3g}" if math.isfinite(norm2) else "not finite"
@@ -1249,6 +1273,8 @@ class PlateModel:
                 f"plate state blew up in the step from t = {state.t:.9g} to {state.t + dt:.9g}: modal state "
                 f"norm {shown} (limit {self.blowup_limit:.3g}); the step was refused"
             )
+        z.setflags(write=False)  # the plan below holds for it as long as it is not changed
+        self._last_traced = (z, plan)  # a step keeps the support (docs/speed.md section 7)
         return PlateState(state.t + dt, z)
 
     def advance(self, state: PlateState, dt: float, n_steps: int, *loads: np.ndarray | None) -> PlateState:
@@ -1268,8 +1294,27 @@ class PlateModel:
         x = 1, then the rates v_w, v_a, v_b in the same order (``_build_edge_maps``)."""
         if state.z.shape != self._lam.shape:
             raise PlateInputError(f"state has shape {state.z.shape}, expected {self._lam.shape}")
-        zr = np.ascontiguousarray(state.z).view(float)
-        return np.matmul(self._W_edge, zr[..., None])[..., 0]
+        z = np.ascontiguousarray(state.z)
+        return self._trace_plan(z).apply(z.view(float))
+
+    def _trace_plan(self, z: np.ndarray) -> TracePlan:
+        """The plan of the edge traces for the support of ``z`` (:mod:`fmu_plate.edge_traces`).
+
+        The state the last step returned (read-only) has its plan at hand; any other
+        state's support is computed and its plan looked up by support, so that the traces
+        of a state do not depend on how it was reached.
+        """
+        last = self._last_traced
+        if last is not None and z is last[0]:
+            return last[1]
+        key = (self._reach | (z != 0)).tobytes()
+        plan = self._trace_plans.get(key)
+        if plan is None:
+            plan = plan_traces(self._W_edge, self._reach, z)
+            if len(self._trace_plans) >= 8:
+                self._trace_plans.popitem(last=False)
+            self._trace_plans[key] = plan
+        return plan
 
     @blas_single
     def edge_measurements(self, state: PlateState) -> np.ndarray:

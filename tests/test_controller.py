@@ -214,11 +214,14 @@ def test_paper_design_reproduces_the_pinned_outputs():
     assert np.abs(loads).max() > 1e-2          # not a comparison of zeros
 
 
-@pytest.mark.parametrize("collocated", [True, False], ids=["collocated", "paper"])
-def test_schur_step_equals_the_dense_step(collocated):
+@pytest.mark.parametrize("collocated, order", [(True, 2), (True, 3), (False, 2)],
+                         ids=["collocated", "collocated-order3", "paper"])
+def test_schur_step_equals_the_dense_step(collocated, order):
     """The Schur realization (default) gives the dense propagators' loads and estimates to rounding,
-    over a long run with the soft start, the extrapolation and a change of the sample time."""
-    kw = dict(FAST, collocated=collocated, load_ramp=0.01)
+    over a long run with the soft start, the extrapolation and a change of the sample time. The
+    Schur realization steps mode 0's live states only (fmu_controller/live_states.py); the
+    dense one steps them all."""
+    kw = dict(FAST, collocated=collocated, load_ramp=0.01, x1_extrapolation_order=order)
     dense = PlateControllerCore(ControllerSettings(**kw, step_realization="dense"), dt=1e-3)
     schur = PlateControllerCore(ControllerSettings(**kw), dt=1e-3)
     assert schur.realization.kind == "schur" and dense.realization.kind == "dense"
