@@ -21,7 +21,8 @@ are fixed at build time by ``build_config.json``, see :mod:`fmu_common.contract`
   ``ic_scale``, ``dt_max``, ``load_bandwidth``, ``ic_filter_speed_tolerance``, the grid
   ``nx``, ``x_order``, ``ny_per_station``, and the Booleans ``ic_smooth`` (start from the
   smooth, compatible state), ``ic_filter`` (drop the grid's unresolved eigenmodes from the
-  initial state, ``docs/plate_initial_state.md``) and ``trigonometric_loads``.
+  initial state, ``docs/plate_initial_state.md``), ``trigonometric_loads`` and ``x_splines``
+  (B-splines in x instead of Lagrange elements, ``docs/model.md`` section 8).
 
 Initialization builds the discretization (an eigen-decomposition per y-transform
 block). Both edges' outputs come from one product, computed once per state (after
@@ -113,7 +114,8 @@ BOOLEAN_PARAMETERS: dict[str, tuple[bool, str]] = {
                   f"sin(pi y/L) + {SMOOTH_AMPLITUDE} sin(pi y/L), beta = -({SMOOTH_AMPLITUDE}/L) sin(pi x) "
                   "cos(pi y/L), zero velocities, times ic_scale, instead of the paper's (Boolean)"),
     "ic_filter": (_DEFAULT_IC.filter_cutoff is not None, f"remove from the initial state the eigenmodes whose "
-                  f"x-wavenumber exceeds {IC_FILTER_CUTOFF} pi nx x_order (the grid's outlier branches, which "
+                  f"x-wavenumber exceeds {IC_FILTER_CUTOFF} pi nx x_order (pi (nx + x_order - 1) with x_splines; "
+                  "the grid's outlier branches, which "
                   "it does not resolve), those the grid carries at the wrong speed (ic_filter_speed_tolerance) "
                   "and those above load_bandwidth, which the loads do not reach: on the paper's state and the "
                   "default grid that keeps ranks 0..10 of 33 per field and spanwise mode and removes 1.8 % of "
@@ -126,6 +128,12 @@ BOOLEAN_PARAMETERS: dict[str, tuple[bool, str]] = {
                             "interpolates piecewise linearly between the stations, "
                             "which also loads the aliases 2(Ns-1) -+ n that the stations sample as mode n "
                             "(docs/plate_initial_state.md, sections 8.3 and 9) (Boolean)"),
+    "x_splines": (_DEFAULT_GRID.x_basis == "spline", "discretize x by maximally smooth B-splines of degree "
+                  "x_order on nx knot spans (nx + x_order unknowns per field, C^(x_order-1)) instead of "
+                  "Lagrange elements of order x_order on nx elements; degree 3 on 30 spans has the default "
+                  "grid's 33 unknowns and no optical branch: the closed loop from the filtered paper state "
+                  "reaches E(10)/E(0) = 4.4e-9 instead of 1.6e-8 at delta = 5; degree 4 has an edge mode pair "
+                  "inside the load band and is worse (docs/model.md, section 8) (Boolean)"),
 }
 
 # value kinds of the real buffer (_EDGE: both edges' measurements, computed together once per state)
@@ -242,7 +250,8 @@ class ElasticPlate(Fmi2Slave):
         values = {name: float(self._buf[self._names[name]]) for name in REAL_PARAMETERS}
         try:
             params = PlateParameters(**{k: values[k] for k in ("eps", "mu1", "mu2", "a", "theta", "xi", "L")})
-            grid = PlateGrid(nx=self.nx, x_order=self.x_order, ny_per_station=self.ny_per_station, stations=NS)
+            grid = PlateGrid(nx=self.nx, x_order=self.x_order, ny_per_station=self.ny_per_station, stations=NS,
+                             x_basis="spline" if self.x_splines else "lagrange")
             # damping and dt_max are checked by PlateModel, ic_scale by InitialStateSpec (once each)
             spec = InitialStateSpec(scale=values["ic_scale"], smooth=self.ic_smooth,
                                     filter_cutoff=IC_FILTER_CUTOFF if self.ic_filter else None,
@@ -252,8 +261,13 @@ class ElasticPlate(Fmi2Slave):
             state = model.initial_state_from_spec(spec, t0=self._start_time)
         except (ParameterError, PlateError) as exc:  # logged by the guard, fmi2Error
             raise HostError(f"ElasticPlate initialization failed: {exc}") from exc
+        if self.x_splines and self.x_order >= 4:
+            self.log(f"x_splines with x_order = {self.x_order}: the splines' edge mode pair lies inside the "
+                     "load band, where the loads drive it (degree 4 on 29 spans: E(10)/E(0) = 1.6e-6 at delta = 5 "
+                     "against 4.4e-9 with degree 3, docs/model.md section 8); use x_order = 3", Fmi2Status.warning)
         self._model = model
         self._settings = {**values, **{name: int(getattr(self, name)) for name in INTEGER_PARAMETERS},
+                          "x_splines": bool(self.x_splines),   # the meaning of the modal state
                           "stations": NS, "field_rows": NXF}
         self._new_state(state)
 

@@ -27,7 +27,10 @@ Tensor-product elements: Lagrange elements of order ``x_order`` on Gauss-Lobatto
 nodes in x (``nx`` elements), linear (Q1) elements in y on a uniform grid of
 ``ny = ny_per_station (Ns - 1)`` elements, so that the stations
 ``y_j = (j-1) L/(Ns-1)`` are nodes. :func:`assemble_reference` builds the 2-D
-matrices with ``scipy.sparse.kron`` from the 1-D ones.
+matrices with ``scipy.sparse.kron`` from the 1-D ones. ``PlateGrid(x_basis="spline")`` replaces
+the x elements by maximally smooth B-splines of degree ``x_order`` on ``nx`` knot spans
+(:mod:`fmu_plate.x_splines`): the x unknowns are then spline coefficients (the first and last
+are the edge values), and the nodal fields are their values at the Greville points.
 
 Exact decoupling in y (docs/model.md, section 6)
 ------------------------------------------------
@@ -71,6 +74,7 @@ from .load_band import LOAD_BANDWIDTH, check_load_bandwidth, driven_modes
 from .station_loads import TRIGONOMETRIC_LOADS, station_interpolation
 from .resolved_modes import SPEED_TOLERANCE, check_speed_tolerance, first_unresolved_ranks, speed_resolved
 from .initial import InitialStateSpec, ModalInitialValues, paper_initial_fields, smooth_initial_fields
+from .x_splines import XSplines, x_spline_matrices
 from fmu_common.blas import blas_single, single_threaded_blas
 from fmu_common.host_steps import same_step, substeps
 from fmu_common.parameters import ParameterError, PlateParameters, check_int, check_nonnegative
@@ -90,6 +94,8 @@ __all__ = [
     "YMatrices",
     "ReferenceSystem",
     "x_element_matrices",
+    "x_basis_matrices",
+    "X_BASES",
     "y_matrices_q1",
     "y_transforms",
     "assemble_reference",
@@ -105,6 +111,9 @@ DEFAULT_BLOWUP_LIMIT = 1e10
 #: Largest accepted eigenvector condition number (Frobenius estimate) of a block;
 #: the modal stepper's relative error is about this times machine epsilon.
 MAX_EIGVEC_CONDITION = 1e8
+#: The x bases of :class:`PlateGrid`: C0 Lagrange elements on Gauss-Lobatto nodes (the default)
+#: or maximally smooth B-splines (:mod:`fmu_plate.x_splines`).
+X_BASES = ("lagrange", "spline")
 
 
 # Decompositions are immutable and expensive, so instances with the same
@@ -142,6 +151,12 @@ class PlateGrid:
         Q1 elements in y per station interval; ``ny = ny_per_station (Ns - 1)``.
     stations : int
         ``Ns``, stations ``y_j = (j-1) L/(Ns-1)`` (they are grid nodes).
+    x_basis : {"lagrange", "spline"}
+        ``"lagrange"`` (default): C0 Lagrange elements of order ``x_order`` on ``nx``
+        elements, ``nx x_order + 1`` nodes. ``"spline"``: maximally smooth B-splines of
+        degree ``x_order`` (``C^(x_order - 1)``) on ``nx`` uniform knot spans,
+        ``nx + x_order`` coefficients (:mod:`fmu_plate.x_splines`); the x unknowns are then
+        spline coefficients, the "nodes" their Greville abscissae.
 
     Notes
     -----
@@ -159,12 +174,15 @@ class PlateGrid:
     x_order: int = 4
     ny_per_station: int = 3
     stations: int = 37
+    x_basis: str = "lagrange"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "nx", check_int("nx", self.nx, 1, 4096))
         object.__setattr__(self, "x_order", check_int("x_order", self.x_order, 1, 6))
         object.__setattr__(self, "ny_per_station", check_int("ny_per_station", self.ny_per_station, 1, 64))
         object.__setattr__(self, "stations", check_int("stations", self.stations, 3, 4097))
+        if not isinstance(self.x_basis, str) or self.x_basis not in X_BASES:
+            raise ParameterError(f"x_basis = {self.x_basis!r} must be one of {', '.join(map(repr, X_BASES))}")
 
     @property
     def ny(self) -> int:
@@ -173,12 +191,15 @@ class PlateGrid:
 
     @property
     def nx_nodes(self) -> int:
-        """Nodes in x, ``nx * x_order + 1``."""
+        """Unknowns per field in x: nodes ``nx * x_order + 1`` (Lagrange) or spline coefficients
+        ``nx + x_order`` (spline)."""
+        if self.x_basis == "spline":
+            return self.nx + self.x_order
         return self.nx * self.x_order + 1
 
     def refined(self, factor: int = 2) -> "PlateGrid":
-        """The grid with ``factor`` times as many elements in each direction."""
-        return PlateGrid(self.nx * factor, self.x_order, self.ny_per_station * factor, self.stations)
+        """The grid with ``factor`` times as many elements (knot spans) in each direction."""
+        return PlateGrid(self.nx * factor, self.x_order, self.ny_per_station * factor, self.stations, self.x_basis)
 
 
 # =========================================================================== 1-D matrices
@@ -202,6 +223,21 @@ class XElement:
     M: np.ndarray
     K: np.ndarray
     H: np.ndarray
+
+    kind = "lagrange"
+
+    @property
+    def resolution(self) -> float:
+        """``pi n_el order``: the largest x-wavenumber the nodes can carry."""
+        return math.pi * self.n_el * self.order
+
+    def coefficients(self, values: np.ndarray) -> np.ndarray:
+        """The unknowns of the fields with ``values`` at the nodes: the values themselves."""
+        return values
+
+    def values(self, coefficients: np.ndarray) -> np.ndarray:
+        """The values at the nodes of the unknowns ``coefficients``: the unknowns themselves."""
+        return coefficients
 
     def interpolation(self, x: np.ndarray) -> np.ndarray:
         """Matrix ``P`` with ``f(x_i) = sum_j P_ij f_j`` for the element interpolant."""
@@ -260,6 +296,13 @@ def x_element_matrices(n_el: int, order: int) -> XElement:
         H[sl, sl] += He
     nodes = np.concatenate([e * h + (ref[:-1] + 1.0) * jac for e in range(n_el)] + [np.array([1.0])])
     return XElement(order, n_el, nodes, M, K, H)
+
+
+def x_basis_matrices(grid: PlateGrid) -> XElement | XSplines:
+    """The 1-D x matrices of ``grid``'s basis: :func:`x_element_matrices` or
+    :func:`fmu_plate.x_splines.x_spline_matrices`."""
+    build = {"lagrange": x_element_matrices, "spline": x_spline_matrices}[grid.x_basis]
+    return build(grid.nx, grid.x_order)
 
 
 @dataclass(frozen=True)
@@ -379,7 +422,7 @@ def assemble_reference(params: PlateParameters, grid: PlateGrid, damping: float 
     general sparse solver (docs/model.md, section 6).
     """
     damping = check_nonnegative("damping", damping)
-    xe = x_element_matrices(grid.nx, grid.x_order)
+    xe = x_basis_matrices(grid)
     ym = y_matrices_q1(grid.ny, params.L)
     k = params.kGh
     kr = lambda A, B: sp.kron(sp.csr_matrix(A), sp.csr_matrix(B), format="csr")  # noqa: E731
@@ -677,7 +720,7 @@ class PlateModel:
             raise ParameterError(f"trigonometric_loads = {trigonometric_loads!r} must be a Boolean")
         self.trigonometric_loads = bool(trigonometric_loads)
         g = self.grid
-        self.xel = x_element_matrices(g.nx, g.x_order)
+        self.xel = x_basis_matrices(g)   # its coefficients() / values() convert nodal values
         self.ymat = y_matrices_q1(g.ny, params.L)
         self.x_nodes = self.xel.nodes
         self.y_nodes = self.ymat.nodes
@@ -988,8 +1031,9 @@ class PlateModel:
 
     @property
     def x_resolution(self) -> float:
-        """``pi nx x_order``: the largest x-wavenumber the x nodes can carry."""
-        return math.pi * self.grid.nx * self.grid.x_order
+        """The largest x-wavenumber the x unknowns can carry: ``pi nx x_order`` (Lagrange),
+        ``pi (nx + x_order - 1)`` (spline, one less than its coefficients per field)."""
+        return self.xel.resolution
 
     def resolved_modes(self, cutoff: float) -> np.ndarray:
         """Mask ``(n_blocks, n_modes)`` of the modes with ``kx <= cutoff * x_resolution``."""
@@ -1060,7 +1104,9 @@ class PlateModel:
     ) -> PlateState:
         """State from nodal fields of shape (Nx nodes, ny + 1).
 
-        w and alpha on y = 0 and y = L are ignored (Dirichlet conditions).
+        w and alpha on y = 0 and y = L are ignored (Dirichlet conditions). With the spline
+        basis the fields are values at the Greville nodes (:attr:`x_nodes`), turned into the
+        coefficients of the spline that interpolates them there.
         """
         n1, ny = self._n1, self.grid.ny
         shape = (n1, ny + 1)
@@ -1072,7 +1118,7 @@ class PlateModel:
             if not np.isfinite(f).all():
                 raise PlateInputError(f"{name} contains NaN or Inf")
             arrs.append(f)
-        w, alpha, beta, w_t, alpha_t, beta_t = arrs
+        w, alpha, beta, w_t, alpha_t, beta_t = (self.xel.coefficients(f) for f in arrs)
         S, C, D = self._S_full, self._C_full, self._D
         # transformed coefficients per block: sine fields S^T f, cosine field C^T D f
         parts = [(w @ S).T, (alpha @ S).T, ((beta * D) @ C).T, (w_t @ S).T, (alpha_t @ S).T, ((beta_t * D) @ C).T]
@@ -1407,11 +1453,12 @@ class PlateModel:
 
     @blas_single
     def nodal_fields(self, state: PlateState) -> NodalFields:
-        """All nodal values, shape (Nx nodes, ny + 1) per field."""
+        """All nodal values, shape (Nx nodes, ny + 1) per field (spline basis: the values at the
+        Greville nodes, not the coefficients)."""
         X = self._physical(state)
         n1, N = self._n1, self._N
         S, C = self._S, self._C
-        f = lambda off, T: (T @ X[:, off : off + n1]).T  # noqa: E731
+        f = lambda off, T: self.xel.values((T @ X[:, off : off + n1]).T)  # noqa: E731
         return NodalFields(
             self.x_nodes, self.y_nodes,
             f(0, S), f(n1, S), f(2 * n1, C), f(N, S), f(N + n1, S), f(N + 2 * n1, C),

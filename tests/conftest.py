@@ -4,7 +4,10 @@
 built once per test session from the working tree by :func:`fmu_build.build` (the
 same path as ``python build_fmus.py``) into a temporary folder, with the default
 options (Ns = 37, 5 field rows). Tests that need the real FMUs should use it
-rather than build their own copies. ``fallback_fmus``: the same two FMUs built with
+rather than build their own copies. ``FMU_TEST_ENTRY=pythonfmu`` builds them with
+pythonfmu's entry library instead, the build a machine without a C compiler gets, so
+that the whole suite runs against it (the tests of the project's own library skip
+themselves then, as on such a machine). ``fallback_fmus``: the same two FMUs built with
 pythonfmu's entry library (``entry="pythonfmu"``, the build without a C compiler),
 once per session, for the tests that compare the two entry libraries.
 
@@ -69,12 +72,22 @@ def _tests_controller_cache():
     patch.undo()
 
 
+def project_entry() -> str:
+    """The entry library of :func:`project_fmus`: ``$FMU_TEST_ENTRY``, default ``"shim"``."""
+    from fmu_build.builder import ENTRIES
+
+    entry = os.environ.get("FMU_TEST_ENTRY", "shim")
+    if entry not in ENTRIES:
+        raise pytest.UsageError(f"FMU_TEST_ENTRY={entry!r} must be one of {ENTRIES}")
+    return entry
+
+
 @pytest.fixture(scope="session")
 def project_fmus(tmp_path_factory) -> dict[str, Path]:
     """``{"ElasticPlate": path, "PlateController": path}``, built once per session."""
     from fmu_build import builder as build_fmus
 
-    built = build_fmus.build(tmp_path_factory.mktemp("project_fmus"), quiet=True)
+    built = build_fmus.build(tmp_path_factory.mktemp("project_fmus"), quiet=True, entry=project_entry())
     missing = {"ElasticPlate", "PlateController"} - set(built)
     if missing:
         raise RuntimeError(f"build_fmus.build did not build {sorted(missing)}")

@@ -366,3 +366,26 @@ def test_ic_smooth_and_ic_filter_select_the_initial_state(md, unzipped):
     assert abs(energies["smooth"] / energies["paper"] - 1.0) > 0.1
     assert energies["filtered"] < energies["paper"]  # the filter removes energy, and only a little
     assert energies["filtered"] > 0.9 * energies["paper"]
+
+
+def test_x_splines_runs_the_spline_plate(md, unzipped):
+    """x_splines = true: the FMU steps PlateGrid(x_basis="spline") (docs/model.md section 8), its
+    edge outputs and energies are that model's, and a state of the Lagrange plate is refused."""
+    grid = PlateGrid(nx=6, x_order=3, ny_per_station=SMALL["ny_per_station"], stations=NS, x_basis="spline")
+    model = PlateModel(PlateParameters(), grid)
+    state = model.initial_state()
+    plate = Plate(md, unzipped, "splines", {"x_splines": True, "nx": 6, "x_order": 3})
+    for i in range(3):
+        plate.set_inputs(*loads(i))
+        plate.step()
+        state = model.step(state, 1e-3, *loads(i))
+    np.testing.assert_allclose(plate.actuated(), model.actuated_edge_output_array(state), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(plate.edge(), model.edge_output_array(state).ravel(), rtol=0, atol=1e-12)
+    e = plate.fmu.getReal(plate.vrs(["energy", "energy_physical"]))
+    np.testing.assert_allclose(e, model.energies(state), rtol=1e-12, atol=0)
+    blob = plate.fmu.serializeFMUstate(plate.fmu.getFMUstate())
+    plate.free()
+    lagrange = Plate(md, unzipped, "lagrange", {"nx": 6, "x_order": 3})
+    with pytest.raises(Exception):
+        lagrange.fmu.setFMUstate(lagrange.fmu.deSerializeFMUstate(blob))
+    lagrange.free()
