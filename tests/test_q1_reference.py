@@ -20,17 +20,25 @@ T = 10.0
 GRIDS = ((20, 36), (40, 72))
 
 
+#: The default grid, and the cubic splines with as many x unknowns (docs/model.md section 8).
+PLATES = {"lagrange": PlateGrid(), "splines": PlateGrid(nx=30, x_order=3, x_basis="spline")}
+
+
 @pytest.mark.slow
 def test_q1_plate_converges_to_the_plate_at_second_order():
     p = PlateParameters()
-    plate = PlateModel(p, PlateGrid(), blocks=[1])     # the smooth state lives in block k = 1
-    edge = plate.edge_output_array(plate.step(plate.initial_state(smooth=True, ic_filter=None), T))
-    ref = {"w": edge[0], "alpha": edge[3], "beta": edge[6]}
     q1 = []
     for nx, ny in GRIDS:
         m = Q1Plate(p, nx, ny)
         q, _ = m.run(*m.smooth_state(), 1e-3, int(round(T / 1e-3)))
         q1.append({k: v[:: ny // 36] for k, v in m.free_edge(q).items()})   # the plate's 37 stations
+    for grid in PLATES.values():
+        _check_against_q1(PlateModel(p, grid, blocks=[1]), q1)   # the smooth state lives in block k = 1
+
+
+def _check_against_q1(plate: PlateModel, q1: list[dict]) -> None:
+    edge = plate.edge_output_array(plate.step(plate.initial_state(smooth=True, ic_filter=None), T))
+    ref = {"w": edge[0], "alpha": edge[3], "beta": edge[6]}
     for name, a in ref.items():
         scale = np.abs(a).max()
         d = [np.abs(a - g[name]).max() / scale for g in q1]
