@@ -74,6 +74,7 @@ from .load_band import LOAD_BANDWIDTH, check_load_bandwidth, driven_modes
 from .station_loads import TRIGONOMETRIC_LOADS, station_interpolation
 from .resolved_modes import SPEED_TOLERANCE, check_speed_tolerance, first_unresolved_ranks, speed_resolved
 from .initial import InitialStateSpec, ModalInitialValues, paper_initial_fields, smooth_initial_fields
+from .x_basis import XBasis
 from .x_splines import XSplines, x_spline_matrices
 from fmu_common.blas import blas_single, single_threaded_blas
 from fmu_common.host_steps import same_step, substeps
@@ -204,25 +205,10 @@ class PlateGrid:
 
 # =========================================================================== 1-D matrices
 @dataclass(frozen=True)
-class XElement:
-    """1-D Lagrange elements in x on [0, 1] (natural conditions at both ends).
-
-    Attributes
-    ----------
-    nodes : ndarray, (N,)
-        Global nodes, ascending; ``nodes[0] = 0`` (free edge), ``nodes[-1] = 1``.
-    M, K, H : ndarray, (N, N)
-        ``M_ij = int phi_i phi_j``, ``K_ij = int phi_i' phi_j'``,
-        ``H_ij = int phi_i phi_j'`` (test value, trial derivative).
-    order, n_el : int
-    """
-
-    order: int
-    n_el: int
-    nodes: np.ndarray
-    M: np.ndarray
-    K: np.ndarray
-    H: np.ndarray
+class XElement(XBasis):
+    """1-D Lagrange elements of order ``order`` on ``n_el`` elements in x on [0, 1]
+    (attributes as :class:`fmu_plate.x_basis.XBasis`; the nodes are the global Gauss-Lobatto
+    nodes and the unknowns are the field values there)."""
 
     kind = "lagrange"
 

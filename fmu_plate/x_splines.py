@@ -28,6 +28,8 @@ import numpy as np
 
 from fmu_common.parameters import ParameterError, check_int
 
+from .x_basis import XBasis
+
 __all__ = ["XSplines", "x_spline_matrices", "open_uniform_knots", "greville", "bspline_basis"]
 
 
@@ -94,30 +96,18 @@ def bspline_basis(t: np.ndarray, p: int, x: np.ndarray) -> tuple[np.ndarray, np.
 
 
 @dataclass(frozen=True)
-class XSplines:
+class XSplines(XBasis):
     """Maximally smooth B-splines of degree ``order`` on ``n_el`` uniform knot spans of [0, 1].
 
-    Attributes
-    ----------
-    order, n_el : int
-        Degree ``p`` and number of knot spans; ``n_el + p`` functions.
-    nodes : ndarray, (n,)
-        Greville abscissae, ascending; ``nodes[0] = 0``, ``nodes[-1] = 1``.
-    M, K, H : ndarray, (n, n)
-        ``M_ij = int B_i B_j``, ``K_ij = int B_i' B_j'``, ``H_ij = int B_i B_j'`` (test value,
-        trial derivative), exact.
+    Attributes as :class:`fmu_plate.x_basis.XBasis` (``n_el + order`` functions, the nodes the
+    Greville abscissae, the matrices integrated exactly), and:
+
     knots : ndarray
         The open uniform knot vector.
     collocation : ndarray, (n, n)
         ``B_j(nodes_i)``: values at the nodes from coefficients.
     """
 
-    order: int
-    n_el: int
-    nodes: np.ndarray
-    M: np.ndarray
-    K: np.ndarray
-    H: np.ndarray
     knots: np.ndarray = field(repr=False)
     collocation: np.ndarray = field(repr=False)
 
