@@ -58,12 +58,6 @@ def plate(name: str, **kw) -> PlateModel:
     return PlateModel(kw.pop("params", PlateParameters()), grid(name), dt_max=1e-3, **kw)
 
 
-def rate(t: np.ndarray, e: np.ndarray, a: float = 6.0, b: float = 10.0) -> float:
-    """``-d log E/dt`` fitted on [a, b]."""
-    w = (t >= a - 1e-9) & (t <= b + 1e-9)
-    return float(-np.polyfit(t[w], np.log(e[w]), 1)[0])
-
-
 def section_conserve(names: list[str]) -> dict:
     from benchmarks.plate_floor import energy_drift
 
@@ -115,12 +109,14 @@ def section_convergence(names: list[str]) -> dict:
 
 
 def loop(name: str, delta: float, base: PlateModel | None = None) -> dict:
+    from benchmarks.plate_floor import _rate
+
     p = plate(name) if base is None else base
     settings = ControllerSettings(delta=(delta,) * 3, l=(20.0,) * 3)
     t0 = time.time()
     r = run_inprocess(settings=settings, plant=p, state=p.initial_state(1.0), stop=10.0, record_every=100)
     e = r.energy / r.energy[0]
-    return {"E10_over_E0": float(e[-1]), "t_end": float(r.time[-1]), "rate_6_10": rate(r.time, r.energy),
+    return {"E10_over_E0": float(e[-1]), "t_end": float(r.time[-1]), "rate_6_10": _rate(r.time, r.energy, 6.0, 10.0, tol=1e-9),
             "E_over_E0_every_2s": [float(e[np.argmin(abs(r.time - t))]) for t in (2, 4, 6, 8, 10)],
             "max_E_over_E0": float(e.max()), "max_E_over_E0_9_10": float(e[r.time >= 9.0 - 1e-9].max()),
             "min_E_over_E0_9_10": float(e[r.time >= 9.0 - 1e-9].min()), "E0": float(r.energy[0]), "wall_s": round(time.time() - t0, 1)}

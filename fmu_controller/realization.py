@@ -155,7 +155,7 @@ class SchurStep(_Step):
             raise ParameterError(f"{len(couplings)} mode couplings for {M} modes")
         self._N = 3 + n + 2 * m + 3
         self._A: list[np.ndarray] = []
-        self._start = np.zeros(M, dtype=np.intp)     # where each mode's U+ slot is
+        start = np.zeros(M, dtype=np.intp)          # where each mode's U+ slot is
         self._Q = np.zeros((M, n, n))
         self._sub = np.zeros((M, n - 1))            # the bumps below the diagonal of T
         for k, of in enumerate(feedbacks):
@@ -163,13 +163,13 @@ class SchurStep(_Step):
             live = np.ones(n, bool) if couplings is None else live_states(d, couplings[k], self.control)
             A, T, Q = self._mode_matrix(d, live, of.observer._cache_dir)
             off = n - int(live.sum())                # the slot's column in the row
-            self._start[k] = off
+            start[k] = off
             self._sub[k, off:] = np.diagonal(T, -1)
             self._Q[k][np.ix_(live, np.arange(off, n))] = Q   # w columns 3 + off .. 3 + n
             self._A.append(A)
         self._x = np.zeros((M, self._N))             # rows are contiguous: dtrmv works in place
-        self._u_at = (np.arange(M) * self._N + self._start)[:, None] + np.arange(3)
-        self._rows = [self._x[k, off:] for k, off in enumerate(self._start)]   # what each dtrmv runs on
+        self._u_at = (np.arange(M) * self._N + start)[:, None] + np.arange(3)
+        self._rows = [self._x[k, off:] for k, off in enumerate(start)]   # what each dtrmv runs on
         self._w = self._x[:, 3:3 + n]
         self._yp = self._x[:, 3 + n:3 + n + m]
         self._yn = self._x[:, 3 + n + m:3 + n + 2 * m]

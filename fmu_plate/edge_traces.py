@@ -7,7 +7,7 @@ Most of those columns multiply exact zeros (``docs/speed.md`` section 7):
 * the loads reach only some blocks: with the trigonometric loads the station values span
   the transform indices ``0 .. Ns - 1`` and nothing beyond (``docs/model.md`` section 6);
   the computed load rows of the other blocks are rounding, about 1e-14 of the largest,
-  and :func:`driven_blocks` sets them to zero. Within a reached block the load band
+  and :func:`driven_blocks` leaves those blocks out of the loads. Within a reached block the load band
   (:mod:`fmu_plate.load_band`) leaves the modes above it unforced;
 * a mode the loads do not reach keeps its initial value times the step factor, so a
   mode that starts at zero (the filtered initial state removes most of them) stays

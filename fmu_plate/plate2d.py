@@ -210,8 +210,6 @@ class XElement(XBasis):
     (attributes as :class:`fmu_plate.x_basis.XBasis`; the nodes are the global Gauss-Lobatto
     nodes and the unknowns are the field values there)."""
 
-    kind = "lagrange"
-
     @property
     def resolution(self) -> float:
         """``pi n_el order``: the largest x-wavenumber the nodes can carry."""
@@ -934,12 +932,13 @@ class PlateModel:
         T_sin = S.T @ My @ I_sin
         T_cos = Cc.T @ My @ I_cos
         T_load = np.stack([T_sin[kidx], T_sin[kidx], T_cos[kidx]])   # U1, U2 sine; U3 cosine
-        # rows of blocks beyond the loads' reach are rounding: exactly zero (docs/speed.md section 7)
+        # rows of blocks beyond the loads' reach are rounding: those blocks get no load at all
+        # (docs/speed.md section 7)
         reached = driven_blocks(T_load)
-        T_load[:, ~reached] = 0.0
-        self._T_load = T_load
         self._reached = block_index(np.flatnonzero(reached))
         self._T_reached = np.ascontiguousarray(T_load[:, self._reached])
+        # the modes the loads can change; the edge traces skip the others where they are zero
+        self._reach = (self._gain != 0).any(axis=-1) & reached[:, None]
 
     def _build_edge_maps(self) -> None:
         """Reconstruction rows of the edge traces (part of the shared decomposition).
@@ -962,10 +961,6 @@ class PlateModel:
         rates[..., 0::2] = c_lam.real
         rates[..., 1::2] = -c_lam.imag
         self._W_edge = np.ascontiguousarray(np.concatenate([Cq, rates], axis=1))   # (blocks, 12, 2 m)
-        # the modes the loads can change; the traces skip the others where they are zero
-        reached = np.zeros(len(self.blocks), bool)
-        reached[self._reached] = True
-        self._reach = (self._gain != 0).any(axis=-1) & reached[:, None]
         # alpha_y on the edge: the L2 projection of d/dy of the sine-space trace onto the
         # cosine space is diagonal in k (self._dy)
         self._edge_station_map = np.vstack([self._S_st, self._C_st, self._C_st * self._dy])

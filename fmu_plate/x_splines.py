@@ -111,8 +111,6 @@ class XSplines(XBasis):
     knots: np.ndarray = field(repr=False)
     collocation: np.ndarray = field(repr=False)
 
-    kind = "spline"
-
     @property
     def resolution(self) -> float:
         """``pi (n - 1)``: the largest x-wavenumber ``n`` coefficients per field can carry."""

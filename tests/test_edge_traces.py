@@ -36,16 +36,18 @@ def _assert_traces(model: PlateModel, state: PlateState) -> None:
 
 
 def test_trigonometric_loads_reach_the_stations_span_only(plant):
-    reached = driven_blocks(plant._T_load)
-    assert np.array_equal(np.flatnonzero(reached), np.arange(STATIONS))
-    assert not plant._T_load[:, STATIONS:].any()          # set to zero, not rounding
+    assert plant._reached == slice(0, STATIONS)            # driven_blocks of the load transforms
+    u = plant.loads(*_loads(0))
+    assert u[:STATIONS].any(axis=1).all()
+    assert not u[STATIONS:].any()                          # exactly zero, not rounding
     assert plant._reach[:STATIONS].any(axis=1).all() and not plant._reach[STATIONS:].any()
 
 
 def test_piecewise_linear_loads_reach_every_block():
     model = PlateModel(PlateParameters(), PlateGrid(stations=STATIONS), dt_max=1e-3, trigonometric_loads=False)
-    T = np.abs(model._T_load).max(axis=(0, 2))
-    assert driven_blocks(model._T_load).all()
+    assert model._reached == slice(0, len(model.blocks))   # every block: the full load transforms
+    T = np.abs(model._T_reached).max(axis=(0, 2))
+    assert driven_blocks(model._T_reached).all()
     assert T.min() > 1e3 * REACH_RTOL * T.max()             # far from the threshold
 
 
